@@ -1,0 +1,1 @@
+"""GTSAM factors of socialfg (installed as ``socialfg.factors``). Populated by the factor-graph issue."""

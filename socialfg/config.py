@@ -1,0 +1,238 @@
+"""Configuration: one frozen dataclass tree whose defaults are the paper's values.
+
+Units are in field names; degrees appear only here (``_deg``) and are converted by the stage that
+uses them. ``load_config(path, overrides)`` reads ``configs/*.toml`` with :mod:`tomllib` and
+rejects unknown keys (naming the nearest valid one), wrong types and out-of-range values.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from socialfg.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    train_fraction: float = 0.7  # paper: 70:30 temporal split
+    resample_hz: float = 0.0  # 0 = keep the file's rate
+    sdd_labels: tuple[str, ...] = ("Pedestrian",)
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    n_rays: int = 720  # paper: 360 deg at 0.5 deg
+    fov_deg: float = 360.0
+    range_min_m: float = 0.05
+    range_max_m: float = 8.0
+    body_model: str = "legs"  # "legs" (two leg circles) or "body" (one circle)
+    leg_radius_m: float = 0.06
+    leg_separation_m: float = 0.25  # centre to centre, across the heading
+    gait_swing_m: float = 0.15  # peak fore-aft leg offset at walking speed
+    gait_step_hz_per_mps: float = 1.4  # leg swing frequency per m/s of speed
+    body_radius_m: float = 0.2
+    range_noise_std_m: float = 0.0
+    dropout_prob: float = 0.0
+    heading_smoothing_s: float = 0.5  # velocity smoothing window for the robot's heading
+    still_speed_mps: float = 0.1  # below this the heading is held
+    cells_per_m: float = 8.0  # paper: 8 cells/m
+    window_half_m: float = 8.0  # local window = square of side 2 * this, centred on the robot
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    detector: str = "oracle"
+    min_visible_rays: int = 3
+    pos_noise_std_m: float = 0.05
+    vel_noise_std_mps: float = 0.1
+
+
+@dataclass(frozen=True)
+class TiesConfig:
+    t_c_s: float = 1.0  # paper
+    r_max_m: float = 5.0  # paper
+    eps_l_m: float = 0.5  # paper
+    eps_theta_deg: float = 45.0  # paper
+    r_bin_m: float = 0.25  # paper: 25 cm
+    theta_bin_deg: float = 10.0  # paper: 10 deg
+    padding: float = 1.0  # paper: constant padding p = 1 outside the disk
+    smoothing_bins: float = 1.0  # Gaussian smoothing of the histograms, in bins (0 = none)
+    min_presence: float = 0.8  # fraction of the t_c window both agents must be observed
+    still_speed_mps: float = 0.1  # heading held below this speed
+
+
+@dataclass(frozen=True)
+class CommunityConfig:
+    alpha: float = 0.2  # paper Eq. mahalanobis
+    beta: float = 0.1  # paper Eq. mahalanobis
+    knn_k: int = 3
+
+
+@dataclass(frozen=True)
+class ImputationConfig:
+    eps_s: float = 0.5  # paper: 50 %
+    r_s_m: float = 2.0  # paper
+    r_nav_m: float = 5.0  # paper silent; choice: the tie radius r_max
+    hypotheses: int = 10
+    max_virtual: int = 40
+    sensor_sigma_m: float = 0.1  # Gaussian sensor model for the pre-filtered maps
+    min_separation_m: float = 0.35  # no two agents closer than this (body exclusion)
+    use_walkable: bool = True
+    calibrate: bool = True
+    calibration_robots: int = 6
+    calibration_frames: int = 40
+    calibration_label_radius_m: float = 0.3
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    kernel_sigma_m: float = 0.5  # paper
+    match_radius_m: float = 0.5
+    robots: int = 5
+    max_frames: int = 0  # 0 = all
+    eval_period_s: float = 0.4  # evaluate one frame every this many seconds
+    min_robot_duration_s: float = 4.0
+    methods: tuple[str, ...] = ("vanilla", "ties")
+
+
+@dataclass(frozen=True)
+class Config:
+    data: DataConfig = field(default_factory=DataConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
+    ties: TiesConfig = field(default_factory=TiesConfig)
+    communities: CommunityConfig = field(default_factory=CommunityConfig)
+    imputation: ImputationConfig = field(default_factory=ImputationConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    seed: int = 0
+
+
+_CHOICES = {
+    "sensing.body_model": ("legs", "body"),
+    "detection.detector": ("oracle",),
+}
+_POSITIVE = {
+    "sensing.n_rays", "sensing.fov_deg", "sensing.range_max_m", "sensing.leg_radius_m",
+    "sensing.body_radius_m", "sensing.cells_per_m", "sensing.window_half_m", "ties.t_c_s",
+    "ties.r_max_m", "ties.r_bin_m", "ties.theta_bin_deg", "ties.padding", "imputation.r_s_m",
+    "imputation.r_nav_m", "imputation.hypotheses", "imputation.sensor_sigma_m",
+    "evaluation.kernel_sigma_m", "evaluation.match_radius_m", "evaluation.eval_period_s",
+    "communities.knn_k", "communities.beta",
+}
+_UNIT_INTERVAL = {"data.train_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence"}
+
+
+def to_dict(cfg: Config) -> dict[str, Any]:
+    """The resolved config as plain JSON-able data."""
+    d = dataclasses.asdict(cfg)
+    return _lists(d)
+
+
+def _lists(d):
+    if isinstance(d, dict):
+        return {k: _lists(v) for k, v in d.items()}
+    if isinstance(d, tuple):
+        return list(d)
+    return d
+
+
+def _coerce(dotted: str, typ: Any, value: Any) -> Any:
+    name = getattr(typ, "__name__", str(typ))
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"config key '{dotted}': expected true/false, found {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"config key '{dotted}': expected an integer, found {value!r}")
+        return value
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"config key '{dotted}': expected a number, found {value!r}")
+        return float(value)
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"config key '{dotted}': expected a string, found {value!r}")
+        return value
+    if str(typ).startswith("tuple"):
+        if isinstance(value, str):
+            value = [v.strip() for v in value.split(",") if v.strip()]
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"config key '{dotted}': expected a list of strings, found {value!r}")
+        return tuple(value)
+    raise ConfigError(f"config key '{dotted}': unsupported type {name}")
+
+
+def _validate(dotted: str, value: Any) -> None:
+    if dotted in _CHOICES and value not in _CHOICES[dotted]:
+        raise ConfigError(f"config key '{dotted}': expected one of {_CHOICES[dotted]}, found {value!r}")
+    if dotted in _POSITIVE and not value > 0:
+        raise ConfigError(f"config key '{dotted}': expected > 0, found {value!r}")
+    if dotted in _UNIT_INTERVAL and not 0 <= value <= 1:
+        raise ConfigError(f"config key '{dotted}': expected a value in [0, 1], found {value!r}")
+
+
+def _merge(obj: Any, data: dict[str, Any], prefix: str) -> Any:
+    hints = get_type_hints(type(obj))
+    names = [f.name for f in fields(obj)]
+    changes: dict[str, Any] = {}
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        if key not in names:
+            near = difflib.get_close_matches(key, names, n=1)
+            hint = f"; did you mean '{prefix}{near[0]}'?" if near else f"; valid keys: {', '.join(names)}"
+            raise ConfigError(f"unknown config key '{dotted}'{hint}")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            if not isinstance(value, dict):
+                raise ConfigError(f"config key '{dotted}': expected a table, found {value!r}")
+            changes[key] = _merge(current, value, f"{dotted}.")
+        else:
+            v = _coerce(dotted, hints[key], value)
+            _validate(dotted, v)
+            changes[key] = v
+    return dataclasses.replace(obj, **changes)
+
+
+def _nest(overrides: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for dotted, value in overrides.items():
+        node = out
+        parts = dotted.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return out
+
+
+def merge_config(cfg: Config, data: dict[str, Any]) -> Config:
+    """Apply a nested dict of values to ``cfg``, validating every key."""
+    return _merge(cfg, data, "")
+
+
+def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
+    """Defaults, then the TOML file at ``path``, then dotted ``overrides`` (``{"seed": 3}``).
+
+    Raises:
+        ConfigError: unreadable file, unknown key, wrong type or out-of-range value.
+    """
+    cfg = Config()
+    if path is not None:
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{path}: invalid TOML ({exc})") from exc
+        try:
+            cfg = merge_config(cfg, data)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from exc
+    if overrides:
+        cfg = merge_config(cfg, _nest(overrides))
+    return cfg

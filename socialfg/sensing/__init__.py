@@ -1,0 +1,1 @@
+"""socialfg.sensing stage."""

@@ -1,0 +1,485 @@
+"""Plain data types passed between pipeline stages (frozen dataclasses of numpy arrays).
+
+Conventions (see ``docs/design.md``): N rows, M detections, K communities, V virtual agents,
+R rays, P people. float64 unless stated. World frame = the dataset's metric frame after loading;
+agent and robot frames have x forward, y left; angles in radians, counter-clockwise, wrapped to
+(-pi, pi]. Grids are indexed ``[row, col]`` = ``[iy, ix]``; cell ``(iy, ix)`` has its centre at
+``origin + ((ix + 0.5) / cells_per_m, (iy + 0.5) / cells_per_m)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialfg.errors import DataFormatError, ShapeError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+
+def _check(name: str, arr: np.ndarray, shape: tuple, dtype=np.float64, finite: bool = True) -> np.ndarray:
+    """Validate shape (``-1`` = any), cast to ``dtype``, check finiteness and freeze."""
+    a = np.ascontiguousarray(arr, dtype=dtype)
+    if a.ndim != len(shape) or any(s != -1 and s != d for s, d in zip(shape, a.shape)):
+        raise ShapeError(f"{name}: expected shape {shape}, found {a.shape}")
+    if finite and a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        raise ShapeError(f"{name}: contains NaN or inf")
+    a.setflags(write=False)
+    return a
+
+
+def _set(obj, name: str, value) -> None:
+    object.__setattr__(obj, name, value)
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectories:
+    """A trajectory table: one row per (frame, agent), sorted by (frame, agent_id), no NaN.
+
+    Attributes:
+        frame: (N,) int64, frame index in the source file's numbering.
+        t: (N,) float64, seconds.
+        agent_id: (N,) int64.
+        pos: (N, 2) float64, metres, world frame.
+        vel: (N, 2) float64, m/s, world frame.
+        fps: frame rate of ``frame`` numbering (frames per second); ``t = frame / fps``.
+        source: free text naming the file and format.
+    """
+
+    frame: IntArray
+    t: FloatArray
+    agent_id: IntArray
+    pos: FloatArray
+    vel: FloatArray
+    fps: float
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        n = len(np.asarray(self.frame))
+        _set(self, "frame", _check("Trajectories.frame", self.frame, (n,), np.int64))
+        _set(self, "t", _check("Trajectories.t", self.t, (n,)))
+        _set(self, "agent_id", _check("Trajectories.agent_id", self.agent_id, (n,), np.int64))
+        _set(self, "pos", _check("Trajectories.pos", self.pos, (n, 2)))
+        _set(self, "vel", _check("Trajectories.vel", self.vel, (n, 2)))
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise ShapeError(f"Trajectories.fps: expected > 0, found {self.fps}")
+        if n > 1:
+            f, a = self.frame, self.agent_id
+            bad = (f[1:] < f[:-1]) | ((f[1:] == f[:-1]) & (a[1:] <= a[:-1]))
+            if np.any(bad):
+                raise ShapeError("Trajectories: rows must be sorted by (frame, agent_id) without duplicates")
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    @property
+    def frames(self) -> IntArray:
+        """(F,) int64 sorted unique frame indices."""
+        return np.unique(self.frame)
+
+    @property
+    def agents(self) -> IntArray:
+        """(P,) int64 sorted unique agent ids."""
+        return np.unique(self.agent_id)
+
+    def frame_slice(self, frame: int) -> slice:
+        """Row slice of one frame (rows are sorted by frame)."""
+        lo = int(np.searchsorted(self.frame, frame, side="left"))
+        hi = int(np.searchsorted(self.frame, frame, side="right"))
+        return slice(lo, hi)
+
+    def select(self, mask: BoolArray) -> "Trajectories":
+        """Rows where ``mask`` is true, as a new table."""
+        m = np.asarray(mask, dtype=bool)
+        return Trajectories(self.frame[m], self.t[m], self.agent_id[m], self.pos[m], self.vel[m],
+                            self.fps, self.source)
+
+
+@dataclass(frozen=True, slots=True)
+class Obstacles:
+    """Static obstacles as line segments.
+
+    Attributes:
+        segments: (S, 2, 2) float64, metres, world frame; ``segments[s] = [[x1, y1], [x2, y2]]``.
+    """
+
+    segments: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+
+    def __post_init__(self) -> None:
+        seg = np.asarray(self.segments, dtype=np.float64).reshape(-1, 2, 2)
+        _set(self, "segments", _check("Obstacles.segments", seg, (-1, 2, 2)))
+
+
+@dataclass(frozen=True, slots=True)
+class Scene:
+    """A loaded dataset: trajectories plus the static obstacles known for it."""
+
+    name: str
+    trajectories: Trajectories
+    obstacles: Obstacles
+    path: str = ""
+    format: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class RobotPath:
+    """The robot's path: it replays a recorded pedestrian, who leaves the crowd.
+
+    Attributes:
+        frame: (T,) int64 frames of the source table.
+        t: (T,) float64 seconds.
+        pos: (T, 2) float64, metres, world frame.
+        heading: (T,) float64, radians, world frame.
+        vel: (T, 2) float64, m/s, world frame.
+        replaced_id: the agent id the robot replaces.
+    """
+
+    frame: IntArray
+    t: FloatArray
+    pos: FloatArray
+    heading: FloatArray
+    vel: FloatArray
+    replaced_id: int
+
+    def __post_init__(self) -> None:
+        n = len(np.asarray(self.frame))
+        _set(self, "frame", _check("RobotPath.frame", self.frame, (n,), np.int64))
+        _set(self, "t", _check("RobotPath.t", self.t, (n,)))
+        _set(self, "pos", _check("RobotPath.pos", self.pos, (n, 2)))
+        _set(self, "heading", _check("RobotPath.heading", self.heading, (n,)))
+        _set(self, "vel", _check("RobotPath.vel", self.vel, (n, 2)))
+
+
+@dataclass(frozen=True, slots=True)
+class Scan:
+    """One 2-D LiDAR scan.
+
+    Attributes:
+        t: seconds.
+        pose: (3,) float64: x, y metres and theta radians, world frame.
+        angles: (R,) float64, radians, robot frame (0 = forward).
+        ranges: (R,) float64, metres; ``inf`` = no return (beyond range or dropout). May contain
+            NaN only before validation by a detector; the simulator never emits NaN.
+        hit_agent: (R,) int64, ground truth: the agent id each ray hit, -1 for a wall or nothing.
+            Only the ``oracle`` detector and the evaluation may read it.
+    """
+
+    t: float
+    pose: FloatArray
+    angles: FloatArray
+    ranges: FloatArray
+    hit_agent: IntArray
+
+    def __post_init__(self) -> None:
+        r = len(np.asarray(self.angles))
+        _set(self, "pose", _check("Scan.pose", self.pose, (3,)))
+        _set(self, "angles", _check("Scan.angles", self.angles, (r,)))
+        _set(self, "ranges", _check("Scan.ranges", self.ranges, (r,), finite=False))
+        _set(self, "hit_agent", _check("Scan.hit_agent", self.hit_agent, (r,), np.int64))
+
+    def points(self) -> FloatArray:
+        """(R', 2) world-frame end points of the rays with a return."""
+        ok = np.isfinite(self.ranges)
+        a = self.angles[ok] + self.pose[2]
+        r = self.ranges[ok]
+        return np.stack([self.pose[0] + r * np.cos(a), self.pose[1] + r * np.sin(a)], axis=1)
+
+
+@dataclass(frozen=True, slots=True)
+class GridSpec:
+    """A world-aligned regular grid shared by every map around one robot pose.
+
+    Attributes:
+        origin: (2,) float64, metres, world frame: lower-left corner of cell (0, 0).
+        cells_per_m: cells per metre (paper: 8).
+        shape: (H, W) rows (y) and columns (x).
+    """
+
+    origin: FloatArray
+    cells_per_m: float
+    shape: tuple[int, int]
+
+    def __post_init__(self) -> None:
+        _set(self, "origin", _check("GridSpec.origin", self.origin, (2,)))
+        _set(self, "shape", (int(self.shape[0]), int(self.shape[1])))
+
+    @staticmethod
+    def around(center: FloatArray, *, half_size_m: float, cells_per_m: float) -> "GridSpec":
+        """Square grid of side ``2 * half_size_m`` centred on ``center`` (world frame)."""
+        n = int(round(2 * half_size_m * cells_per_m))
+        c = np.asarray(center, dtype=np.float64)
+        return GridSpec(c - n / (2 * cells_per_m), cells_per_m, (n, n))
+
+    @property
+    def cell_size_m(self) -> float:
+        return 1.0 / self.cells_per_m
+
+    @property
+    def cell_area_m2(self) -> float:
+        return 1.0 / self.cells_per_m**2
+
+    def xs(self) -> FloatArray:
+        """(W,) x coordinates of column centres, metres."""
+        return self.origin[0] + (np.arange(self.shape[1]) + 0.5) / self.cells_per_m
+
+    def ys(self) -> FloatArray:
+        """(H,) y coordinates of row centres, metres."""
+        return self.origin[1] + (np.arange(self.shape[0]) + 0.5) / self.cells_per_m
+
+    def centers(self) -> FloatArray:
+        """(H, W, 2) cell centres, metres, world frame."""
+        gx, gy = np.meshgrid(self.xs(), self.ys())
+        return np.stack([gx, gy], axis=-1)
+
+    def to_index(self, pos: FloatArray) -> tuple[IntArray, IntArray, BoolArray]:
+        """Row and column of world points (P, 2) and whether each lies inside the grid."""
+        p = np.atleast_2d(np.asarray(pos, dtype=np.float64))
+        ix = np.floor((p[:, 0] - self.origin[0]) * self.cells_per_m).astype(np.int64)
+        iy = np.floor((p[:, 1] - self.origin[1]) * self.cells_per_m).astype(np.int64)
+        inside = (ix >= 0) & (ix < self.shape[1]) & (iy >= 0) & (iy < self.shape[0])
+        return iy, ix, inside
+
+
+@dataclass(frozen=True, slots=True)
+class BlindSpotGrid:
+    """Visibility map p(v(x)=0) around the robot.
+
+    Attributes:
+        grid: the grid.
+        p_unseen: (H, W) float64 in [0, 1]: 0 where the LiDAR saw free space, 1 where it could not see.
+        seen_free: (H, W) bool, cells crossed by a ray before its hit.
+    """
+
+    grid: GridSpec
+    p_unseen: FloatArray
+    seen_free: BoolArray
+
+    def __post_init__(self) -> None:
+        _set(self, "p_unseen", _check("BlindSpotGrid.p_unseen", self.p_unseen, self.grid.shape))
+        _set(self, "seen_free", _check("BlindSpotGrid.seen_free", self.seen_free, self.grid.shape, bool))
+
+
+@dataclass(frozen=True, slots=True)
+class Detections:
+    """People detected in one scan.
+
+    Attributes:
+        t: seconds.
+        pos: (M, 2) float64, metres, world frame.
+        vel: (M, 2) float64, m/s, world frame.
+        cov: (M, 2, 2) float64, m^2, position covariance.
+        score: (M,) float64 in [0, 1].
+        track_id: (M,) int64 identity for the tie history (oracle: the true id; -1 = none).
+    """
+
+    t: float
+    pos: FloatArray
+    vel: FloatArray
+    cov: FloatArray
+    score: FloatArray
+    track_id: IntArray
+
+    def __post_init__(self) -> None:
+        m = len(np.asarray(self.pos).reshape(-1, 2))
+        _set(self, "pos", _check("Detections.pos", np.asarray(self.pos).reshape(-1, 2), (m, 2)))
+        _set(self, "vel", _check("Detections.vel", np.asarray(self.vel).reshape(-1, 2), (m, 2)))
+        _set(self, "cov", _check("Detections.cov", np.asarray(self.cov).reshape(-1, 2, 2), (m, 2, 2)))
+        _set(self, "score", _check("Detections.score", self.score, (m,)))
+        _set(self, "track_id", _check("Detections.track_id", self.track_id, (m,), np.int64))
+
+    def __len__(self) -> int:
+        return len(self.pos)
+
+
+@dataclass(frozen=True, slots=True)
+class TieModel:
+    """Learned polar histograms of social ties, paper §Social Ties, p(delta | tau, H).
+
+    Attributes:
+        r_edges: (Br+1,) float64, metres.
+        theta_edges: (Bt+1,) float64, radians, in [-pi, pi].
+        strong: (Br, Bt) float64, density per m^2 of strong ties (integrates to 1 over the disk).
+        absent: (Br, Bt) float64, density per m^2 of absent ties.
+        padding: value used outside the disk for the mean-1 normalised maps (paper: 1).
+        n_strong, n_absent: number of tie samples behind each histogram.
+    """
+
+    r_edges: FloatArray
+    theta_edges: FloatArray
+    strong: FloatArray
+    absent: FloatArray
+    padding: float = 1.0
+    n_strong: int = 0
+    n_absent: int = 0
+
+    def __post_init__(self) -> None:
+        _set(self, "r_edges", _check("TieModel.r_edges", self.r_edges, (-1,)))
+        _set(self, "theta_edges", _check("TieModel.theta_edges", self.theta_edges, (-1,)))
+        shp = (len(self.r_edges) - 1, len(self.theta_edges) - 1)
+        _set(self, "strong", _check("TieModel.strong", self.strong, shp))
+        _set(self, "absent", _check("TieModel.absent", self.absent, shp))
+
+    @property
+    def r_max_m(self) -> float:
+        return float(self.r_edges[-1])
+
+    def bin_areas(self) -> FloatArray:
+        """(Br, Bt) float64 m^2 area of each polar bin."""
+        r2 = np.diff(self.r_edges**2)[:, None]
+        return 0.5 * r2 * np.diff(self.theta_edges)[None, :]
+
+
+@dataclass(frozen=True, slots=True)
+class Communities:
+    """Communities of detections (paper §Communities) and their territories.
+
+    Attributes:
+        labels: (M,) int64 in [0, K).
+        velocity: (K, 2) float64, m/s, mean velocity of the members (paper Eq. community velocity).
+        territory: (K, H, W) float64, phi_k(x); sums to 1 over k in every cell (K = 0: shape (0, H, W)).
+        grid: the grid of ``territory``.
+    """
+
+    labels: IntArray
+    velocity: FloatArray
+    territory: FloatArray
+    grid: GridSpec
+
+    def __post_init__(self) -> None:
+        _set(self, "labels", _check("Communities.labels", self.labels, (-1,), np.int64))
+        _set(self, "velocity", _check("Communities.velocity", np.asarray(self.velocity).reshape(-1, 2), (-1, 2)))
+        k = len(self.velocity)
+        _set(self, "territory", _check("Communities.territory", self.territory, (k, *self.grid.shape)))
+
+    @property
+    def k(self) -> int:
+        return len(self.velocity)
+
+
+@dataclass(frozen=True, slots=True)
+class OccupancyGrid:
+    """q(x) = p(o(x)=1 | Z): probability that a hidden person stands at x (paper Eq. product_p(ties)).
+
+    Attributes:
+        grid: the grid.
+        q: (H, W) float64 in [0, 1].
+    """
+
+    grid: GridSpec
+    q: FloatArray
+
+    def __post_init__(self) -> None:
+        _set(self, "q", _check("OccupancyGrid.q", self.q, self.grid.shape))
+
+
+@dataclass(frozen=True, slots=True)
+class Hypothesis:
+    """One imputed crowd Z^{+(h)}: the virtual agents added to the detections.
+
+    Attributes:
+        h: hypothesis index.
+        pos: (V, 2) float64, metres, world frame.
+        vel: (V, 2) float64, m/s.
+        community: (V,) int64 community index of each virtual agent.
+        cov: (V, 2, 2) float64, m^2 (identity * sensor variance before any graph refinement).
+        error: a score of the hypothesis (lower is better); NaN-free.
+    """
+
+    h: int
+    pos: FloatArray
+    vel: FloatArray
+    community: IntArray
+    cov: FloatArray
+    error: float = 0.0
+
+    def __post_init__(self) -> None:
+        v = len(np.asarray(self.pos).reshape(-1, 2))
+        _set(self, "pos", _check("Hypothesis.pos", np.asarray(self.pos).reshape(-1, 2), (v, 2)))
+        _set(self, "vel", _check("Hypothesis.vel", np.asarray(self.vel).reshape(-1, 2), (v, 2)))
+        _set(self, "community", _check("Hypothesis.community", self.community, (v,), np.int64))
+        _set(self, "cov", _check("Hypothesis.cov", np.asarray(self.cov).reshape(-1, 2, 2), (v, 2, 2)))
+
+    def __len__(self) -> int:
+        return len(self.pos)
+
+
+@dataclass(frozen=True, slots=True)
+class WalkableMap:
+    """Where people were ever seen walking in the training split (a scene prior, beyond the paper).
+
+    Attributes:
+        grid: a world grid covering the scene.
+        mask: (H, W) bool, True = walkable.
+    """
+
+    grid: GridSpec
+    mask: BoolArray
+
+    def __post_init__(self) -> None:
+        _set(self, "mask", _check("WalkableMap.mask", self.mask, self.grid.shape, bool))
+
+    def lookup(self, pos: FloatArray) -> BoolArray:
+        """(P,) bool for world points (P, 2); outside the grid counts as not walkable."""
+        iy, ix, inside = self.grid.to_index(pos)
+        out = np.zeros(len(iy), dtype=bool)
+        out[inside] = self.mask[iy[inside], ix[inside]]
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    """Logistic map from the tie score to a probability: q = sigmoid(a * log(score) + b).
+
+    Attributes:
+        a, b: logistic slope and intercept. ``a = 1, b = 0`` with score s gives s / (1 + s).
+        label_radius_m: a 'hidden person at x' means one within this radius of the cell centre.
+    """
+
+    a: float = 1.0
+    b: float = 0.0
+    label_radius_m: float = 0.3
+
+
+@dataclass(frozen=True, slots=True)
+class SocialModel:
+    """Everything learned from a training split: tie histograms, calibration, walkable prior."""
+
+    ties: TieModel
+    calibration: Calibration
+    walkable: WalkableMap | None = None
+
+    def save(self, path: str | Path) -> None:
+        """Write an ``.npz`` (atomically: temp file then rename)."""
+        p = Path(path)
+        arrays = dict(
+            r_edges=self.ties.r_edges, theta_edges=self.ties.theta_edges,
+            strong=self.ties.strong, absent=self.ties.absent,
+            padding=self.ties.padding, n_strong=self.ties.n_strong, n_absent=self.ties.n_absent,
+            calib=np.array([self.calibration.a, self.calibration.b, self.calibration.label_radius_m]),
+        )
+        if self.walkable is not None:
+            w = self.walkable
+            arrays.update(walk_origin=w.grid.origin, walk_cpm=w.grid.cells_per_m, walk_mask=w.mask)
+        tmp = p.with_name(p.name + ".tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(p)
+
+    @staticmethod
+    def load(path: str | Path) -> "SocialModel":
+        """Read a model written by :meth:`save`; raises ``DataFormatError`` naming the file."""
+        try:
+            with np.load(path) as z:
+                ties = TieModel(z["r_edges"], z["theta_edges"], z["strong"], z["absent"],
+                                float(z["padding"]), int(z["n_strong"]), int(z["n_absent"]))
+                a, b, rad = (float(v) for v in z["calib"])
+                walk = None
+                if "walk_mask" in z:
+                    mask = z["walk_mask"].astype(bool)
+                    walk = WalkableMap(GridSpec(z["walk_origin"], float(z["walk_cpm"]), mask.shape), mask)
+        except (OSError, KeyError, ValueError) as exc:
+            raise DataFormatError(f"{path}: not a socialfg model file ({exc})") from exc
+        return SocialModel(ties, Calibration(a, b, rad), walk)
