@@ -1,0 +1,430 @@
+"""The ``socialfg`` command line: a thin layer over the Python API.
+
+Every user mistake (bad file, unknown format, bad config, unknown robot id) ends as one line
+``socialfg: error: <message>`` on stderr with exit code 2; internal failures exit 1.
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+REPO_DATA = Path(__file__).resolve().parents[1] / "data" / "raw"
+DEMO_DATA = REPO_DATA / "HERMES" / "Corridor-1D" / "uo-180-180-180.txt"
+
+EPILOG = """examples:
+  socialfg demo                                   # bundled HERMES run -> out/demo/report.png
+  socialfg evaluate --data data/raw/ETH/seq_eth/obsmat.txt --robots 5 --out out/eth
+  socialfg ties --data data/raw/UCY/zara01/annotation.vsp --out out/zara01-ties
+  socialfg occlusion --data data/raw/HERMES/Corridor-2D/bo-360-090-090.txt --robots 5
+  socialfg bench
+"""
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+def _add_data_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", required=True, type=Path,
+                   help="trajectory file or folder (ETH obsmat.txt, UCY .vsp, HERMES .txt, SDD annotations.txt, CSV)")
+    p.add_argument("--format", default="auto", choices=["auto", "eth", "ucy", "hermes", "sdd", "csv"],
+                   help="file format; 'auto' detects it from the name and content")
+    p.add_argument("--homography", type=Path, default=None,
+                   help="UCY only: pixel->metre homography (default: H.txt beside the .vsp)")
+    p.add_argument("--config", type=Path, default=None, help="TOML config file (see configs/default.toml)")
+    p.add_argument("--seed", type=int, default=None, help="root random seed (overrides the config)")
+
+
+def _add_eval_args(p: argparse.ArgumentParser, *, robots_default: int | None) -> None:
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--robots", type=int, default=robots_default,
+                   help="number of robots drawn (seeded) among test-split people observed long enough")
+    g.add_argument("--robot-ids", type=str, default=None, help="comma-separated agent ids to replace by the robot")
+    p.add_argument("--max-frames", type=int, default=None, help="cap on evaluated frames per robot (0 = all)")
+    p.add_argument("--methods", type=str, default="vanilla,ties", help="comma-separated: vanilla, ties")
+    p.add_argument("--hypotheses", type=int, default=None, help="H, imputed crowds per frame (paper: H samples)")
+    p.add_argument("--ties", dest="ties_model", type=Path, default=None,
+                   help="a social model .npz from 'socialfg ties' instead of learning on the training split")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="socialfg", formatter_class=_Formatter, epilog=EPILOG,
+        description="Where are the people a robot's LiDAR cannot see? Learn social ties from a recorded "
+                    "crowd, replace one pedestrian by a simulated robot, and impute the hidden people "
+                    "(Amirian, Hayet, Pettre: Imputing Occluded Crowd Structures from Robot Sensing).")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bars, warnings only")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("demo", formatter_class=_Formatter, help="run the whole pipeline on bundled HERMES data",
+                       description="Learn ties on the first 70 % of a bundled HERMES corridor run, replace a few "
+                                   "test-split pedestrians by a robot, and write a report to --out.")
+    p.add_argument("--data", type=Path, default=DEMO_DATA, help="trajectory file")
+    p.add_argument("--format", default="auto", help=argparse.SUPPRESS)
+    p.add_argument("--homography", type=Path, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--config", type=Path, default=None, help="TOML config file")
+    p.add_argument("--seed", type=int, default=None, help="root random seed")
+    p.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
+    _add_eval_args(p, robots_default=3)
+    p.set_defaults(max_frames=25)
+
+    p = sub.add_parser("evaluate", formatter_class=_Formatter, help="score vanilla vs ties on a dataset",
+                       description="Writes DIR/summary.json, DIR/frames.parquet (one row per robot, frame, "
+                                   "method, hypothesis), DIR/config.json and figures. Reruns with the same "
+                                   "config resume from DIR/cache/.")
+    _add_data_args(p)
+    _add_eval_args(p, robots_default=None)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+    p = sub.add_parser("impute", formatter_class=_Formatter, help="impute hidden people at one robot frame",
+                       description="Replace --robot-id by the robot, run it to --frame and write q(x), the H "
+                                   "hypotheses (.npz) and a figure.")
+    _add_data_args(p)
+    p.add_argument("--robot-id", type=int, required=True, help="agent id replaced by the robot")
+    p.add_argument("--frame", type=int, default=None, help="frame (default: the middle of its test-split path)")
+    p.add_argument("--hypotheses", type=int, default=None, help="H")
+    p.add_argument("--ties", dest="ties_model", type=Path, default=None, help="social model .npz")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+
+    p = sub.add_parser("ties", formatter_class=_Formatter, help="learn the social model of a dataset",
+                       description="Learns strong/absent tie histograms, the walkable prior and the "
+                                   "calibration on the training split; writes model.npz, ties.json "
+                                   "(counts, normalised entropies) and ties.png.")
+    _add_data_args(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--no-calibration", action="store_true", help="skip the calibration fit (faster)")
+
+    p = sub.add_parser("occlusion", formatter_class=_Formatter, help="occlusion severity of a dataset",
+                       description="Replaces robots one at a time and classifies every in-range person by the "
+                                   "fraction of its rays that are occluded (paper's four classes).")
+    _add_data_args(p)
+    p.add_argument("--robots", type=int, default=10, help="robots drawn (seeded) among all people")
+    p.add_argument("--frame-stride", type=int, default=4, help="use every N-th frame of each robot")
+    p.add_argument("--out", type=Path, default=None, help="write occlusion.json here")
+
+    p = sub.add_parser("bench", formatter_class=_Formatter, help="per-stage ms per frame at HERMES density",
+                       description="Times every stage on frames with >= 30 people within 8 m of the robot "
+                                   "(single thread) and prints JSON.")
+    p.add_argument("--data", type=Path, default=DEMO_DATA, help="trajectory file")
+    p.add_argument("--frames", type=int, default=30, help="frames to time")
+    p.add_argument("--hypotheses", type=int, default=10, help="H")
+    p.add_argument("--min-people", type=int, default=30, help="people within 8 m required per frame")
+    p.add_argument("--config", type=Path, default=None, help="TOML config file")
+    p.add_argument("--seed", type=int, default=0, help="seed")
+    return parser
+
+
+def _progress_factory(quiet: bool):
+    from tqdm import tqdm
+
+    bars: list[Any] = []
+
+    def factory(stage: str, total: int):
+        bar = tqdm(total=total, desc=stage, unit="frame", disable=quiet, leave=True, file=sys.stderr)
+        bars.append(bar)
+
+        def advance(n: int = 1) -> None:
+            bar.update(n)
+            if bar.n >= bar.total:
+                bar.close()
+        return advance
+    return factory
+
+
+def _config(args: argparse.Namespace):
+    from socialfg.config import load_config
+
+    over: dict[str, Any] = {}
+    if getattr(args, "seed", None) is not None:
+        over["seed"] = args.seed
+    if getattr(args, "hypotheses", None) is not None:
+        over["imputation.hypotheses"] = args.hypotheses
+    if getattr(args, "max_frames", None) is not None:
+        over["evaluation.max_frames"] = args.max_frames
+    return load_config(args.config, over)
+
+
+def _scene(args: argparse.Namespace, cfg):
+    from socialfg.data import load_scene
+
+    return load_scene(args.data, format=args.format, homography=args.homography, cfg=cfg.data)
+
+
+def _robot_ids(text: str | None) -> list[int] | None:
+    from socialfg.errors import InputError
+
+    if not text:
+        return None
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError as exc:
+        raise InputError(f"--robot-ids: expected comma-separated integers, found {text!r}") from exc
+
+
+def _methods(text: str) -> tuple[str, ...]:
+    return tuple(m.strip() for m in text.split(",") if m.strip())
+
+
+def _load_model(path: Path | None):
+    from socialfg.errors import InputError
+    from socialfg.types import SocialModel
+
+    if path is None:
+        return None
+    if not path.exists():
+        raise InputError(f"--ties: no such file {path}")
+    return SocialModel.load(path)
+
+
+def cmd_evaluate(args: argparse.Namespace, *, demo: bool = False) -> int:
+    from socialfg.config import to_dict
+    from socialfg.evaluation.io import write_json, write_rows_parquet
+    from socialfg.evaluation.runner import evaluate
+    from socialfg.errors import InputError
+
+    cfg = _config(args)
+    if args.robots is not None and args.robots <= 0:
+        raise InputError(f"--robots: expected a positive integer, found {args.robots}")
+    scene = _scene(args, cfg)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    res = evaluate(scene, cfg=cfg, methods=_methods(args.methods), n_robots=args.robots,
+                   robot_ids=_robot_ids(args.robot_ids), model=_load_model(getattr(args, "ties_model", None)),
+                   progress=_progress_factory(args.quiet), cache_dir=out / "cache")
+    res.summary["wall_time_s"] = round(time.time() - t0, 2)
+    write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg)})
+    write_json(out / "summary.json", res.summary)
+    write_rows_parquet(out / "frames.parquet", res.rows)
+    if res.model is not None:
+        res.model.save(out / "model.npz")
+    if demo or not getattr(args, "no_figures", False):
+        _write_figures(out, res, scene)
+    _print_table(res.summary)
+    print(f"wrote {out}/summary.json, frames.parquet, config.json" + (", report.png" if res.example else ""))
+    return 0
+
+
+def _write_figures(out: Path, res, scene) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from socialfg.plotting import report as rp
+
+    methods = res.summary["methods"]
+    table = {m: {"MSE": v["mse"], "MSE unseen": v["mse_unseen"], "recall": v["hidden_recall"],
+                 "precision": v["hidden_precision"] if v["hidden_precision"] is not None else float("nan")}
+             for m, v in methods.items()}
+    ex = res.example
+    if ex is not None:
+        o = ex.obs
+        visible = ~ex.hidden
+        rp.write_report_figure(
+            out / "report.png", scan=o.scan, blind=o.blind, gt_pos=o.gt_pos, gt_visible=visible,
+            detections=o.detections, occ=ex.occupancy, hypotheses=ex.hypotheses[:3], gt_hidden=ex.hidden,
+            obstacles=scene.obstacles, robot_pos=o.robot_pos, mse_table=table,
+            title=f"{scene.name}: robot {ex.robot}, frame {o.frame}")
+    rows = [{"robot": r["robot"], "density": r["density_mean"], "method": m, "mse": v["mse"]}
+            for r in res.per_robot for m, v in r["methods"].items()]
+    if rows:
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6, 4))
+        rp.plot_mse_per_robot(fig.add_subplot(1, 1, 1), rows)
+        rp.save_figure(fig, out / "mse_per_robot.png")
+
+
+def _print_table(summary: dict[str, Any]) -> None:
+    print(f"{summary['dataset']}: {len(summary['robots'])} robots, {summary['n_frames']} frames, "
+          f"density {summary['density_mean']:.2f} /m^2")
+    print(f"{'method':<10}{'MSE':>10}{'MSE unseen':>12}{'recall':>9}{'precision':>11}{'virtual':>9}")
+    for m, v in summary["methods"].items():
+        prec = "-" if v["hidden_precision"] is None else f"{v['hidden_precision']:.3f}"
+        print(f"{m:<10}{v['mse']:>10.5f}{v['mse_unseen']:>12.5f}{v['hidden_recall']:>9.3f}{prec:>11}"
+              f"{v['n_virtual_mean']:>9.2f}")
+
+
+def cmd_ties(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from socialfg.config import to_dict
+    from socialfg.data import temporal_split
+    from socialfg.evaluation.io import write_json
+    from socialfg.evaluation.runner import learn_model
+    from socialfg.ties import tie_entropies
+
+    cfg = _config(args)
+    if args.no_calibration:
+        from socialfg.config import merge_config
+        cfg = merge_config(cfg, {"imputation": {"calibrate": False}})
+    scene = _scene(args, cfg)
+    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    model = learn_model(train, scene, cfg=cfg, rng=np.random.default_rng(cfg.seed),
+                        progress=_progress_factory(args.quiet))
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    model.save(out / "model.npz")
+    ent = tie_entropies(model.ties)
+    info = {"dataset": scene.name, "data_path": scene.path, "seed": cfg.seed, "config": to_dict(cfg),
+            "n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent, "entropy": ent,
+            "calibration": {"a": model.calibration.a, "b": model.calibration.b}}
+    write_json(out / "ties.json", info)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from socialfg.plotting import plot_tie_model, save_figure
+
+    fig = Figure(figsize=(9, 4.5))
+    plot_tie_model(fig, model.ties, title=scene.name, entropies=ent)
+    save_figure(fig, out / "ties.png")
+    print(f"{scene.name}: {model.ties.n_strong} strong / {model.ties.n_absent} absent tie samples; "
+          f"normalised entropy strong {ent['strong']:.3f}, absent {ent['absent']:.3f}")
+    print(f"wrote {out}/model.npz, ties.json, ties.png")
+    return 0
+
+
+def cmd_occlusion(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from socialfg.evaluation.io import write_json
+    from socialfg.evaluation.runner import eligible_robots
+    from socialfg.sensing import occlusion_classes, scene_occlusion
+
+    cfg = _config(args)
+    scene = _scene(args, cfg)
+    rng = np.random.default_rng(cfg.seed)
+    elig = eligible_robots(scene.trajectories, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    ids = rng.choice(elig, size=min(args.robots, len(elig)), replace=False) if len(elig) else []
+    occ = scene_occlusion(scene.trajectories, scene.obstacles, [int(i) for i in ids], cfg=cfg.sensing,
+                          frame_stride=args.frame_stride)
+    classes = occlusion_classes(occ)
+    result = {"dataset": scene.name, "robots": [int(i) for i in ids], "n_samples": int(len(occ)), **classes}
+    print(" ".join(f"{k}={v:.3f}" for k, v in classes.items()) + f"  ({len(occ)} person-frames, {scene.name})")
+    if args.out is not None:
+        write_json(Path(args.out) / "occlusion.json", result)
+    return 0
+
+
+def cmd_impute(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from socialfg.data import temporal_split
+    from socialfg.errors import InputError
+    from socialfg.evaluation.io import write_json
+    from socialfg.evaluation.metrics import hidden_people
+    from socialfg.evaluation.runner import learn_model
+    from socialfg.evaluation.simulation import robot_frames
+    from socialfg.imputation import impute, walkable_on_grid
+    from socialfg.ties import build_communities
+    from socialfg.ties.lookup import TieLookup
+
+    cfg = _config(args)
+    scene = _scene(args, cfg)
+    traj = scene.trajectories
+    if not np.any(traj.agent_id == args.robot_id):
+        raise InputError(f"robot id {args.robot_id} is not in {scene.path}")
+    train, test = temporal_split(traj, cfg.data.train_fraction)
+    root = np.random.default_rng(cfg.seed)
+    r_model, r_sim, r_imp = root.spawn(3)
+    model = _load_model(args.ties_model) or learn_model(train, scene, cfg=cfg, rng=r_model,
+                                                         progress=_progress_factory(args.quiet))
+    frames = traj.frame[traj.agent_id == args.robot_id]
+    frame = args.frame
+    if frame is None:
+        tf = frames[frames >= test.frame.min()] if len(test) else frames
+        frame = int(tf[len(tf) // 2]) if len(tf) else int(frames[len(frames) // 2])
+    if frame not in set(frames.tolist()):
+        raise InputError(f"--frame {frame}: robot {args.robot_id} is not present then "
+                         f"(its frames run {frames.min()}..{frames.max()})")
+    obs = next(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim,
+                            frame_filter=np.array([frame])))
+    det = obs.detections
+    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
+    occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
+                       cfg=cfg.imputation, walkable=wmask, rng=r_imp)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {"q": occ.q, "grid_origin": occ.grid.origin, "cells_per_m": occ.grid.cells_per_m,
+              "detections": det.pos, "robot_pos": obs.robot_pos}
+    for h in hyps:
+        arrays[f"hyp{h.h}_pos"] = h.pos
+        arrays[f"hyp{h.h}_vel"] = h.vel
+    tmp = out / ".hypotheses.tmp.npz"
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(out / "hypotheses.npz")
+    write_json(out / "config.json", {"seed": cfg.seed, "robot_id": args.robot_id, "frame": frame})
+    hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from socialfg.plotting import report as rp
+
+    rp.write_report_figure(out / "impute.png", scan=obs.scan, blind=obs.blind, gt_pos=obs.gt_pos,
+                           gt_visible=~hidden, detections=det, occ=occ, hypotheses=hyps[:3], gt_hidden=hidden,
+                           obstacles=scene.obstacles, robot_pos=obs.robot_pos, mse_table={},
+                           title=f"{scene.name}: robot {args.robot_id}, frame {frame}")
+    print(f"frame {frame}: {len(det)} detected, {int(hidden.sum())} hidden; virtual agents per hypothesis: "
+          + ", ".join(str(len(h)) for h in hyps))
+    print(f"wrote {out}/hypotheses.npz, impute.png")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    import json
+
+    from socialfg.evaluation.bench import run_bench
+
+    cfg = _config(args)
+    result = run_bench(args.data, cfg=cfg, n_frames=args.frames, hypotheses=args.hypotheses,
+                       min_people=args.min_people)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def _single_thread_env() -> None:
+    """Benchmarks are per core: re-exec once with single-threaded BLAS/OpenMP if not already."""
+    keys = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    if all(os.environ.get(k) == "1" for k in keys):
+        return
+    env = dict(os.environ, **{k: "1" for k in keys})
+    os.execve(sys.executable, [sys.executable, "-m", "socialfg.cli", *sys.argv[1:]], env)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose > 1 else
+                                                 logging.INFO if args.verbose else logging.WARNING)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    if args.command == "bench" and argv is None:
+        _single_thread_env()
+    from socialfg.errors import InputError, SocialfgError
+
+    handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "ties": cmd_ties,
+                "occlusion": cmd_occlusion, "impute": cmd_impute, "bench": cmd_bench}
+    try:
+        return handlers[args.command](args)
+    except InputError as exc:
+        print(f"socialfg: error: {exc}", file=sys.stderr)
+        return 2
+    except SocialfgError as exc:
+        print(f"socialfg: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("socialfg: interrupted (completed robots are cached; rerun to resume)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

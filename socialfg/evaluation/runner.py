@@ -1,0 +1,365 @@
+"""Orchestration: learn a social model on the training split, evaluate robots on the test split.
+
+Methods (paper §Baselines, §Performance Evaluation):
+- ``vanilla``: occupancy of the detections alone (no assumption about occluded people).
+- ``ties``: detections plus the virtual agents of each hypothesis of Algorithm 1.
+Ground truth enters only here, for scoring (and, on the *training* split, to fit the calibration).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialfg.config import Config, to_dict
+from socialfg.data import temporal_split
+from socialfg.errors import InputError
+from socialfg.evaluation.kde import occupancy_kde
+from socialfg.evaluation.metrics import (
+    hidden_match_counts,
+    hidden_people,
+    local_density,
+    occupancy_mse,
+)
+from socialfg.evaluation.simulation import FrameObservation, robot_frames, sample_period_s
+from socialfg.imputation import calibration_samples, fit_calibration, impute, walkable_map, walkable_on_grid
+from socialfg.sensing import occlusion_classes
+from socialfg.ties import build_communities, learn_tie_model
+from socialfg.ties.lookup import TieLookup
+from socialfg.types import Calibration, Hypothesis, OccupancyGrid, Scene, SocialModel, Trajectories
+
+log = logging.getLogger(__name__)
+
+METHODS = ("vanilla", "ties")
+DENSITY_RADIUS_M = 3.0  # crowd density = people per m^2 within this radius of the robot
+
+# progress(stage, total) -> advance(n): the CLI passes tqdm bars, the library stays silent.
+Progress = Callable[[str, int], Callable[[int], None]]
+
+
+def _no_progress(stage: str, total: int) -> Callable[[int], None]:
+    return lambda n=1: None
+
+
+@dataclass
+class Example:
+    """One frame kept for the report figure (the one with the most hidden people)."""
+
+    robot: int
+    obs: FrameObservation
+    occupancy: OccupancyGrid
+    hypotheses: list[Hypothesis]
+    hidden: NDArray
+    n_hidden: int
+
+
+@dataclass
+class EvaluationResult:
+    summary: dict[str, Any]
+    rows: list[dict[str, Any]]
+    example: Example | None = None
+    model: SocialModel | None = None
+    per_robot: list[dict[str, Any]] = field(default_factory=list)
+
+
+def eligible_robots(test: Trajectories, *, min_duration_s: float) -> NDArray:
+    """(R,) int64 ids of test-split people observed for at least ``min_duration_s``."""
+    ids, first = np.unique(test.agent_id, return_index=True)
+    dur = np.array([np.ptp(test.t[test.agent_id == i]) for i in ids]) if len(ids) else np.zeros(0)
+    return ids[dur >= min_duration_s]
+
+
+def select_robots(test: Trajectories, *, n: int | None, ids: list[int] | None, cfg: Config,
+                  rng: np.random.Generator, source: str) -> list[int]:
+    """The robots to evaluate: explicit ``ids`` (checked) or ``n`` drawn (seeded) among the eligible."""
+    elig = eligible_robots(test, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    if ids:
+        present = set(int(i) for i in np.unique(test.agent_id))
+        for i in ids:
+            if i not in present:
+                lo, hi = (int(test.agent_id.min()), int(test.agent_id.max())) if len(test) else (0, 0)
+                raise InputError(f"robot id {i} is not in the test split of {source} (test ids range {lo}..{hi})")
+        return [int(i) for i in ids]
+    if len(elig) == 0:
+        raise InputError(f"{source}: no test-split person is observed for {cfg.evaluation.min_robot_duration_s} s")
+    n = min(n or cfg.evaluation.robots, len(elig))
+    return sorted(int(i) for i in rng.choice(elig, size=n, replace=False))
+
+
+def eval_frames(traj: Trajectories, robot_id: int, *, cfg: Config, split_frame: int | None = None) -> NDArray:
+    """Frames of the robot's path to evaluate: after t_c of history, every ``eval_period_s``."""
+    rows = traj.agent_id == robot_id
+    frames = traj.frame[rows]
+    if split_frame is not None:
+        frames = frames[frames >= split_frame]
+    if len(frames) == 0:
+        return frames
+    dt = sample_period_s(traj)
+    skip = int(np.ceil(cfg.ties.t_c_s / dt))
+    stride = max(1, int(round(cfg.evaluation.eval_period_s / dt)))
+    out = frames[skip::stride]
+    if cfg.evaluation.max_frames > 0:
+        out = out[: cfg.evaluation.max_frames]
+    return out
+
+
+def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.random.Generator,
+                progress: Progress = _no_progress) -> SocialModel:
+    """Tie histograms, walkable prior and calibration from the training split only."""
+    ties = learn_tie_model(train, cfg=cfg.ties)
+    walk = walkable_map(train.pos) if cfg.imputation.use_walkable else None
+    calib = Calibration(label_radius_m=cfg.imputation.calibration_label_radius_m)
+    if cfg.imputation.calibrate:
+        calib = _fit_calibration(train, scene, ties, walk, cfg=cfg, rng=rng, progress=progress)
+    return SocialModel(ties, calib, walk)
+
+
+def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibration:
+    """Simulate robots in the training split and fit q's logistic map against the hidden people."""
+    r_pick, r_sim, r_sub = rng.spawn(3)
+    elig = eligible_robots(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    radius = cfg.imputation.calibration_label_radius_m
+    if len(elig) == 0:
+        return Calibration(label_radius_m=radius)
+    robots = r_pick.choice(elig, size=min(cfg.imputation.calibration_robots, len(elig)), replace=False)
+    lookup = TieLookup(ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    feats, labels = [], []
+    frame_lists = []
+    for rid in robots:
+        f = eval_frames(train, int(rid), cfg=cfg)[: cfg.imputation.calibration_frames]
+        frame_lists.append(f)
+    advance = progress("calibration", int(sum(len(f) for f in frame_lists)))
+    for rid, frames, r in zip(robots, frame_lists, r_sim.spawn(len(robots))):
+        for obs in robot_frames(train, scene.obstacles, int(rid), cfg=cfg, rng=r, frame_filter=frames):
+            det = obs.detections
+            comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+            hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
+            wmask = walkable_on_grid(walk, obs.blind.grid) if walk is not None else None
+            f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
+                                         robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,
+                                         label_radius_m=radius, rng=r_sub)
+            feats.append(f)
+            labels.append(lab)
+            advance(1)
+    if not feats:
+        return Calibration(label_radius_m=radius)
+    return fit_calibration(np.concatenate(feats), np.concatenate(labels), label_radius_m=radius)
+
+
+def _config_hash(cfg: Config, extra: dict[str, Any]) -> str:
+    blob = json.dumps({"cfg": to_dict(cfg), **extra}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=_json_default))
+    tmp.replace(path)
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+def evaluate_robot(
+    traj: Trajectories, scene: Scene, robot_id: int, model: SocialModel, *, cfg: Config,
+    methods: tuple[str, ...], rng: np.random.Generator, split_frame: int,
+    advance: Callable[[int], None] = lambda n=1: None,
+) -> tuple[list[dict[str, Any]], dict[str, Any], Example | None]:
+    """Evaluate one robot: rows per (frame, method, hypothesis), occlusion and timing samples."""
+    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    frames = eval_frames(traj, robot_id, cfg=cfg, split_frame=split_frame)
+    rows: list[dict[str, Any]] = []
+    occluded: list[NDArray] = []
+    timing: dict[str, list[float]] = {}
+    best: Example | None = None
+    r_sim, r_imp = rng.spawn(2)
+    imp_rngs = iter(r_imp.spawn(max(1, len(frames))))
+    sigma = cfg.evaluation.kernel_sigma_m
+    for obs in robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames):
+        times = dict(obs.timing_ms)
+        det = obs.detections
+        grid = obs.blind.grid
+        unseen = obs.blind.p_unseen >= 0.5
+        t0 = time.perf_counter()
+        pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
+        hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
+        dens = local_density(obs.robot_pos, obs.gt_pos, radius_m=DENSITY_RADIUS_M)
+        in_range = np.linalg.norm(obs.gt_pos - obs.robot_pos, axis=1) <= cfg.sensing.range_max_m
+        sub = obs.n_subtended > 0
+        occluded.append(1.0 - obs.visible_frac[sub])
+        base = dict(robot=robot_id, frame=obs.frame, t=obs.t, n_detected=len(det),
+                    n_gt_in_range=int(in_range.sum()), n_hidden_in_range=int((hidden & in_range).sum()),
+                    density=dens)
+        pi_det = occupancy_kde(det.pos, grid, sigma_m=sigma)
+        if "vanilla" in methods:
+            m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], np.zeros((0, 2)), robot_pos=obs.robot_pos,
+                                            r_nav_m=cfg.imputation.r_nav_m, radius_m=cfg.evaluation.match_radius_m)
+            rows.append(dict(base, method="vanilla", h=0, mse=occupancy_mse(pi, pi_det),
+                             mse_unseen=occupancy_mse(pi, pi_det, mask=unseen),
+                             n_virtual=0, n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+        if "ties" in methods:
+            t1 = time.perf_counter()
+            comm = build_communities(det.pos, det.vel, obs.strong, grid, cfg=cfg.communities)
+            t2 = time.perf_counter()
+            wmask = walkable_on_grid(model.walkable, grid) if model.walkable is not None else None
+            occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
+                               cfg=cfg.imputation, walkable=wmask, rng=next(imp_rngs))
+            t3 = time.perf_counter()
+            times["communities"] = 1e3 * (t2 - t1)
+            times["imputation"] = 1e3 * (t3 - t2)
+            for hyp in hyps:
+                pts = np.concatenate([det.pos, hyp.pos]) if len(hyp) else det.pos
+                pi_h = occupancy_kde(pts, grid, sigma_m=sigma)
+                m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], hyp.pos, robot_pos=obs.robot_pos,
+                                                r_nav_m=cfg.imputation.r_nav_m,
+                                                radius_m=cfg.evaluation.match_radius_m)
+                rows.append(dict(base, method="ties", h=hyp.h, mse=occupancy_mse(pi, pi_h),
+                                 mse_unseen=occupancy_mse(pi, pi_h, mask=unseen),
+                                 n_virtual=len(hyp), n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+            n_hid = int((hidden & in_range).sum())
+            if best is None or n_hid > best.n_hidden:
+                best = Example(robot_id, obs, occ, hyps, hidden, n_hid)
+        times["evaluation"] = 1e3 * (time.perf_counter() - t0) - times.get("imputation", 0.0) - times.get(
+            "communities", 0.0)
+        times["total"] = sum(times.values())
+        for k, v in times.items():
+            timing.setdefault(k, []).append(v)
+        advance(1)
+    occ_all = np.concatenate(occluded) if occluded else np.zeros(0)
+    extra = {"occluded": occ_all.tolist(), "timing": timing, "n_frames": len(frames)}
+    return rows, extra, best
+
+
+def summarize(rows: list[dict[str, Any]], methods: tuple[str, ...]) -> dict[str, Any]:
+    """Per-method MSE (mean over frames of the mean over hypotheses), recall, precision, virtual count."""
+    out: dict[str, Any] = {}
+    for meth in methods:
+        rs = [r for r in rows if r["method"] == meth]
+        if not rs:
+            continue
+        by_frame: dict[tuple, list] = {}
+        for r in rs:
+            by_frame.setdefault((r["robot"], r["frame"]), []).append(r)
+        mse = float(np.mean([np.mean([r["mse"] for r in g]) for g in by_frame.values()]))
+        mse_u = float(np.mean([np.mean([r["mse_unseen"] for r in g]) for g in by_frame.values()]))
+        matched = sum(r["n_matched"] for r in rs)
+        hidden = sum(r["n_hidden"] for r in rs)
+        virt = sum(r["n_virtual_nav"] for r in rs)
+        out[meth] = {
+            "mse": mse,
+            "mse_unseen": mse_u,
+            "hidden_recall": matched / hidden if hidden else 0.0,
+            "hidden_precision": (matched / virt) if virt else None,
+            "n_virtual_mean": float(np.mean([r["n_virtual"] for r in rs])),
+        }
+    return out
+
+
+def evaluate(
+    scene: Scene,
+    *,
+    cfg: Config,
+    methods: tuple[str, ...] = METHODS,
+    n_robots: int | None = None,
+    robot_ids: list[int] | None = None,
+    model: SocialModel | None = None,
+    progress: Progress = _no_progress,
+    cache_dir: Path | None = None,
+) -> EvaluationResult:
+    """Learn (or take) a social model on the training split and evaluate robots of the test split.
+
+    Args:
+        scene: the loaded dataset.
+        cfg: configuration (its ``seed`` makes the run deterministic).
+        methods: subset of ``METHODS``.
+        n_robots / robot_ids: how many robots to draw (seeded), or which ids.
+        model: a model to use instead of learning one from the training split.
+        progress: progress-bar factory (see ``Progress``).
+        cache_dir: if given, per-robot results are stored there and reused by a rerun with the same
+            config and model (resume after an interruption).
+    Returns:
+        EvaluationResult with the ``summary.json`` content, per-row records and a report example.
+    """
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(METHODS)}")
+    root = np.random.default_rng(cfg.seed)
+    r_model, r_robots, r_eval = root.spawn(3)
+    traj = scene.trajectories
+    train, test = temporal_split(traj, cfg.data.train_fraction)
+    if len(test) == 0 or len(train) == 0:
+        raise InputError(f"{scene.path}: too few frames for a {cfg.data.train_fraction:.0%} train split")
+    split_frame = int(test.frame.min())
+    robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
+    if model is None and "ties" in methods:
+        model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress)
+    elif model is None:
+        model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())
+    key = _config_hash(cfg, {"methods": list(methods), "path": scene.path,
+                             "calib": [model.calibration.a, model.calibration.b]})
+    total = sum(len(eval_frames(traj, r, cfg=cfg, split_frame=split_frame)) for r in robots)
+    advance = progress("evaluate", total)
+    rows: list[dict[str, Any]] = []
+    occluded: list[float] = []
+    timing: dict[str, list[float]] = {}
+    best: Example | None = None
+    per_robot = []
+    robot_rngs = r_eval.spawn(len(robots))
+    for rid, rr in zip(robots, robot_rngs):
+        cache = cache_dir / f"robot_{rid}_{key}.json" if cache_dir is not None else None
+        if cache is not None and cache.exists():
+            data = json.loads(cache.read_text())
+            r_rows, extra, ex = data["rows"], data["extra"], None
+            advance(extra["n_frames"])
+        else:
+            r_rows, extra, ex = evaluate_robot(traj, scene, rid, model, cfg=cfg, methods=methods, rng=rr,
+                                               split_frame=split_frame, advance=advance)
+            if cache is not None:
+                cache.parent.mkdir(parents=True, exist_ok=True)
+                _write_json_atomic(cache, {"rows": r_rows, "extra": extra})
+        rows.extend(r_rows)
+        occluded.extend(extra["occluded"])
+        for k, v in extra["timing"].items():
+            timing.setdefault(k, []).extend(v)
+        if ex is not None and (best is None or ex.n_hidden > best.n_hidden):
+            best = ex
+        robot_summary = summarize(r_rows, methods)
+        dens = [r["density"] for r in r_rows]
+        per_robot.append({"robot": rid, "n_frames": extra["n_frames"],
+                          "density_mean": float(np.mean(dens)) if dens else 0.0,
+                          "methods": robot_summary})
+    frames_seen = {(r["robot"], r["frame"]): r["density"] for r in rows}
+    summary = {
+        "dataset": scene.name,
+        "data_path": scene.path,
+        "format": scene.format,
+        "seed": cfg.seed,
+        "config": to_dict(cfg),
+        "robots": robots,
+        "n_frames": len(frames_seen),
+        "density_mean": float(np.mean(list(frames_seen.values()))) if frames_seen else 0.0,
+        "density_radius_m": DENSITY_RADIUS_M,
+        "methods": summarize(rows, methods),
+        "occlusion": occlusion_classes(np.asarray(occluded)),
+        "timing_ms": {k: float(np.median(v)) for k, v in timing.items()},
+        "model": {"n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent,
+                  "calibration": {"a": model.calibration.a, "b": model.calibration.b,
+                                  "label_radius_m": model.calibration.label_radius_m}},
+        "per_robot": per_robot,
+    }
+    return EvaluationResult(summary, rows, best, model, per_robot)

@@ -1,0 +1,159 @@
+"""Replay a recorded crowd with one pedestrian replaced by the robot (paper §Real Crowd + Simulated Robot).
+
+The robot follows the replaced person's path; at every frame of the recording it scans the
+others with the simulated LiDAR and runs the detector; the tie classes between detections come
+from the detections' own history over the last t_c seconds (never from the ground truth, except
+through the oracle detector's identities). Frames where the caller wants results are yielded as
+:class:`FrameObservation`.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialfg.config import Config
+from socialfg.detection import oracle_detections
+from socialfg.geometry import heading_from_velocity
+from socialfg.sensing import (
+    blind_spot_grid,
+    body_circles,
+    local_grid,
+    person_visibility,
+    robot_path,
+    simulate_scan,
+)
+from socialfg.ties import classify_window
+from socialfg.types import BlindSpotGrid, Detections, Obstacles, RobotPath, Scan, Trajectories
+
+
+@dataclass
+class FrameObservation:
+    """What the robot perceived at one frame, plus the ground truth kept for the evaluation.
+
+    Attributes:
+        frame, t: frame index and seconds.
+        robot_pos: (2,) metres, world; robot_heading: radians, world.
+        gt_id, gt_pos, gt_vel: (P,), (P, 2) m, (P, 2) m/s: everybody but the robot (evaluation only).
+        scan, blind, detections: robot sensing and detection outputs.
+        visible_frac, n_subtended: (P,) per ground-truth person (occlusion severity).
+        tie, strong: (M, M) bool tie classes between the detections (from their history).
+        timing_ms: per-stage wall time of this frame.
+    """
+
+    frame: int
+    t: float
+    robot_pos: NDArray
+    robot_heading: float
+    gt_id: NDArray
+    gt_pos: NDArray
+    gt_vel: NDArray
+    scan: Scan
+    blind: BlindSpotGrid
+    detections: Detections
+    visible_frac: NDArray
+    n_subtended: NDArray
+    tie: NDArray
+    strong: NDArray
+    timing_ms: dict[str, float] = field(default_factory=dict)
+
+
+def sample_period_s(traj: Trajectories) -> float:
+    """Seconds between consecutive annotated frames (median over agents' consecutive rows)."""
+    frames = traj.frames
+    if len(frames) < 2:
+        return 1.0 / traj.fps
+    step = float(np.median(np.diff(frames)))
+    return step / traj.fps
+
+
+def _history_window(history: deque, ids: NDArray, *, still_speed_mps: float) -> tuple[NDArray, NDArray]:
+    """(W, M, 2) positions (NaN = not detected then) and (W, M) headings of ``ids`` over the history."""
+    w, m = len(history), len(ids)
+    pos_w = np.full((w, m, 2), np.nan)
+    vel_w = np.zeros((w, m, 2))
+    for r, det in enumerate(history):
+        if len(det) == 0 or m == 0:
+            continue
+        order = np.argsort(det.track_id)
+        loc = np.searchsorted(det.track_id[order], ids)
+        loc = np.minimum(loc, len(order) - 1)
+        hit = det.track_id[order][loc] == ids
+        rows = order[loc[hit]]
+        pos_w[r, hit] = det.pos[rows]
+        vel_w[r, hit] = det.vel[rows]
+    # Heading per (row, id); hold the last moving heading along time for each id.
+    flat_ids = np.tile(np.arange(m), w)
+    head = heading_from_velocity(vel_w.reshape(-1, 2), flat_ids, still_speed_mps=still_speed_mps)
+    return pos_w, head.reshape(w, m)
+
+
+def robot_frames(
+    traj: Trajectories,
+    obstacles: Obstacles,
+    robot_id: int,
+    *,
+    cfg: Config,
+    rng: np.random.Generator,
+    frame_filter: NDArray | None = None,
+    path: RobotPath | None = None,
+) -> Iterator[FrameObservation]:
+    """Run the robot's perception along its path; yield the frames in ``frame_filter``.
+
+    Args:
+        traj: the full trajectory table (the robot's row is removed from the crowd).
+        obstacles: static walls.
+        robot_id: the pedestrian the robot replaces.
+        cfg: configuration.
+        rng: randomness of the sensor noise and detector.
+        frame_filter: (F,) int64 frames to yield (None = every frame of the path).
+        path: a precomputed robot path (else built from ``traj``).
+    Yields:
+        One :class:`FrameObservation` per requested frame, in time order.
+    """
+    path = path if path is not None else robot_path(traj, robot_id, cfg=cfg.sensing)
+    wanted = set(int(f) for f in (path.frame if frame_filter is None else frame_filter))
+    last_wanted = max(wanted) if wanted else -1
+    dt = sample_period_s(traj)
+    window = int(round(cfg.ties.t_c_s / dt)) + 1
+    history: deque = deque(maxlen=window)
+    sensing_rng, det_rng = rng.spawn(2)
+    for k, frame in enumerate(path.frame):
+        if frame > last_wanted:
+            break
+        t0 = time.perf_counter()
+        sl = traj.frame_slice(int(frame))
+        ids = traj.agent_id[sl]
+        keep = ids != robot_id
+        ids, pos, vel = ids[keep], traj.pos[sl][keep], traj.vel[sl][keep]
+        heading = heading_from_velocity(vel, ids, still_speed_mps=cfg.sensing.still_speed_mps)
+        t = float(path.t[k])
+        pose = np.array([path.pos[k, 0], path.pos[k, 1], path.heading[k]])
+        circles, owner = body_circles(pos, vel, heading, ids, t, cfg=cfg.sensing)
+        scan = simulate_scan(pose, circles, owner, obstacles, t=t, cfg=cfg.sensing, rng=sensing_rng)
+        t1 = time.perf_counter()
+        det = oracle_detections(scan, ids, pos, vel, cfg=cfg.detection, rng=det_rng)
+        t2 = time.perf_counter()
+        history.append(det)
+        if int(frame) not in wanted:
+            continue
+        grid = local_grid(path.pos[k], cfg.sensing)
+        blind = blind_spot_grid(scan, grid, cfg=cfg.sensing)
+        t2b = time.perf_counter()
+        vis, _, n_sub = person_visibility(scan, circles, owner, ids, cfg=cfg.sensing)
+        t3 = time.perf_counter()
+        pos_w, head_w = _history_window(history, det.track_id, still_speed_mps=cfg.ties.still_speed_mps)
+        tie, strong = classify_window(pos_w, head_w, cfg=cfg.ties)
+        t4 = time.perf_counter()
+        yield FrameObservation(
+            frame=int(frame), t=t, robot_pos=path.pos[k].copy(), robot_heading=float(path.heading[k]),
+            gt_id=ids, gt_pos=pos, gt_vel=vel, scan=scan, blind=blind, detections=det,
+            visible_frac=vis, n_subtended=n_sub, tie=tie, strong=strong,
+            timing_ms={"lidar": 1e3 * (t1 - t0), "detection": 1e3 * (t2 - t1),
+                       "blind_spot_map": 1e3 * (t2b - t2),
+                       "visibility": 1e3 * (t3 - t2b), "tie_classes": 1e3 * (t4 - t3)},
+        )

@@ -1,0 +1,248 @@
+r"""The occupancy map q(x) of hidden people, paper Eq. marginalized-2 and Eq. product_p(ties).
+
+.. math::
+
+    q(x) = p(v(x)=0) \sum_k \phi_k(x)\, p(o \mid v=0, c=c_k, Z), \qquad
+    p(o \mid v=0, c=c_k, Z) = \sigma\big(a L_k(x) + b\big),
+
+    L_k(x) = \sum_{z_i \in c_k} \log \tilde p_S(\delta(z_i, x)) + \sum_{z_j \notin c_k} \log \tilde p_A(\delta(z_j, x)),
+
+where :math:`\tilde p_\tau` are the mean-one, sensor-prefiltered tie maps of
+:class:`socialfg.ties.lookup.TieLookup` and the sums run over agents within ``r_max`` of x
+(paper Alg. 1, lines 6-17).
+
+Choice: the paper's product is only "proportional to" a probability. With mean-one maps
+``L = 0`` means "no information"; a logistic :math:`\sigma(aL + b)` fitted on the training split
+(:mod:`socialfg.imputation.calibration`) turns it into one. The default ``a = 1, b = 0`` gives
+``s / (1 + s)`` for the tie score ``s = exp(L)``.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.special import expit
+
+from socialfg.config import ImputationConfig
+from socialfg.errors import ShapeError
+from socialfg.ties.lookup import TieLookup
+from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections, GridSpec, OccupancyGrid
+
+logger = logging.getLogger(__name__)
+
+STILL_SPEED_MPS: Final = 0.1  # below this a detection's heading comes from its community
+
+
+def agent_headings(vel: NDArray, labels: NDArray, community_velocity: NDArray) -> NDArray:
+    """Heading of each agent, for rotating its tie maps (paper Eq. social-tie, :math:`R_i`).
+
+    Choice: ``arctan2`` of the agent's velocity; an agent slower than :data:`STILL_SPEED_MPS`
+    takes its community's velocity direction, or 0 if the community is still too.
+
+    Args:
+        vel: (M, 2) float64, m/s, world frame.
+        labels: (M,) int64 community of each agent.
+        community_velocity: (K, 2) float64, m/s, world frame.
+    Returns:
+        (M,) float64, radians, world frame.
+    """
+    vel = np.asarray(vel, dtype=np.float64).reshape(-1, 2)
+    head = np.arctan2(vel[:, 1], vel[:, 0])
+    still = np.hypot(vel[:, 0], vel[:, 1]) < STILL_SPEED_MPS
+    if np.any(still):
+        cv = np.asarray(community_velocity, dtype=np.float64).reshape(-1, 2)[labels[still]]
+        ch = np.where(np.hypot(cv[:, 0], cv[:, 1]) < STILL_SPEED_MPS, 0.0, np.arctan2(cv[:, 1], cv[:, 0]))
+        head[still] = ch
+    return head
+
+
+def exclusion_cells(grid: GridSpec, pos: NDArray, radius_m: float) -> NDArray:
+    """Flat indices of the grid cells whose centre lies within ``radius_m`` of any of ``pos``.
+
+    Args:
+        grid: the grid.
+        pos: (P, 2) float64, metres, world frame.
+        radius_m: metres.
+    Returns:
+        (n,) int64 flat indices ``iy * W + ix`` (may repeat).
+    """
+    pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+    if radius_m <= 0 or len(pos) == 0:
+        return np.zeros(0, dtype=np.int64)
+    h, w = grid.shape
+    cpm = grid.cells_per_m
+    m = int(math.ceil(radius_m * cpm)) + 1
+    dy, dx = np.mgrid[-m:m + 1, -m:m + 1]
+    iy = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)[:, None] + dy.ravel()[None]
+    ix = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)[:, None] + dx.ravel()[None]
+    cx = grid.origin[0] + (ix + 0.5) / cpm
+    cy = grid.origin[1] + (iy + 0.5) / cpm
+    near = (cx - pos[:, 0:1]) ** 2 + (cy - pos[:, 1:2]) ** 2 <= radius_m**2
+    keep = near & (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
+    return (iy * w + ix)[keep]
+
+
+@dataclass
+class OccupancyState:
+    r"""Working state of Alg. 1: the per-community log products and q (mutable, one per hypothesis).
+
+    Attributes:
+        grid: the grid.
+        lookup: the tie rasters.
+        L: (K', H, W) float64, :math:`L_k(x)` (Alg. 1 lines 6-17 in log form).
+        phi: (K', H, W) float64 territories :math:`\phi_k` (read-only, shared).
+        base: (H, W) float64, ``p_unseen * walkable``, 0 within ``min_separation_m`` of any agent.
+        q: (H, W) float64 in [0, 1].
+        velocity: (K', 2) float64, m/s, community velocities.
+        heading: (K',) float64, radians, heading given to a virtual agent of each community.
+        a, b: calibration.
+        min_separation_m: body exclusion radius, metres.
+
+    Choice: with no detections (K = 0) there is a single pseudo-community (K' = 1) with
+    ``L = 0``, ``phi = 1`` and zero velocity, so q is the calibrated prior ``sigma(b)`` in the unseen
+    walkable region and virtual agents still constrain each other through their strong ties.
+    """
+
+    grid: GridSpec
+    lookup: TieLookup
+    L: NDArray
+    phi: NDArray
+    base: NDArray
+    q: NDArray
+    velocity: NDArray
+    heading: NDArray
+    a: float
+    b: float
+    min_separation_m: float
+
+    def copy(self) -> "OccupancyState":
+        """A copy whose mutable maps (``L``, ``base``, ``q``) are independent."""
+        return OccupancyState(self.grid, self.lookup, self.L.copy(), self.phi, self.base.copy(),
+                              self.q.copy(), self.velocity, self.heading, self.a, self.b,
+                              self.min_separation_m)
+
+    def add_agent(self, iy: int, ix: int, community: int) -> None:
+        """Add a virtual agent at the centre of cell ``(iy, ix)`` and update the maps there.
+
+        Alg. 1, line 24 ("update q for all x (lines 6-17)"), done incrementally: the agent's log
+        tie map (strong for its community, absent for the others) is added to each ``L_k`` on the
+        square of cells it reaches, and q is recomputed on that square only. Cells within
+        ``min_separation_m`` of it get ``base = q = 0`` (body exclusion).
+        """
+        h, w = self.grid.shape
+        box = self.lookup.centered_box(self.grid.cells_per_m, float(self.heading[community]))
+        m = (box.shape[1] - 1) // 2
+        r0, r1 = max(iy - m, 0), min(iy + m + 1, h)
+        c0, c1 = max(ix - m, 0), min(ix + m + 1, w)
+        bs = box[:, r0 - iy + m:r1 - iy + m, c0 - ix + m:c1 - ix + m]
+        self.L[:, r0:r1, c0:c1] += bs[1]
+        self.L[community, r0:r1, c0:c1] += bs[0] - bs[1]
+        pos = self.grid.origin + (np.array([ix, iy], dtype=np.float64) + 0.5) / self.grid.cells_per_m
+        excl = exclusion_cells(self.grid, pos[None], self.min_separation_m)
+        self.base.ravel()[excl] = 0.0
+        self.q[r0:r1, c0:c1] = _q(self.L[:, r0:r1, c0:c1], self.phi[:, r0:r1, c0:c1],
+                                  self.base[r0:r1, c0:c1], self.a, self.b)
+
+
+def _q(L: NDArray, phi: NDArray, base: NDArray, a: float, b: float) -> NDArray:
+    """Eq. product_p(ties) on a block: ``base * sum_k phi_k * sigmoid(a L_k + b)``."""
+    p = expit(a * L + b)
+    p *= phi
+    return base * p.sum(axis=0)
+
+
+def build_state(detections: Detections, communities: Communities, blind: BlindSpotGrid,
+                lookup: TieLookup, calibration: Calibration, *, cfg: ImputationConfig,
+                walkable: NDArray | None = None) -> OccupancyState:
+    """The maps of Eq. product_p(ties) for the detections alone (Alg. 1, lines 5-17).
+
+    Args and Raises: as :func:`occupancy_map`.
+    Returns:
+        the state, ready for the sampling loop of Alg. 1.
+    """
+    grid = blind.grid
+    h, w = grid.shape
+    m = len(detections)
+    labels = np.asarray(communities.labels, dtype=np.int64)
+    if len(labels) != m:
+        raise ShapeError(f"occupancy_map: {m} detections but {len(labels)} community labels")
+    if communities.grid.shape != grid.shape:
+        raise ShapeError(f"occupancy_map: territory grid {communities.grid.shape} != blind grid {grid.shape}")
+    k = communities.k
+    if k == 0 and m > 0:
+        raise ShapeError(f"occupancy_map: {m} detections but no communities")
+    if m and (labels.min() < 0 or labels.max() >= k):
+        raise ShapeError(f"occupancy_map: labels must lie in [0, {k}), found [{labels.min()}, {labels.max()}]")
+    if k == 0:
+        phi = np.ones((1, h, w))
+        velocity = np.zeros((1, 2))
+    else:
+        phi = np.asarray(communities.territory, dtype=np.float64)
+        velocity = np.asarray(communities.velocity, dtype=np.float64)
+    kk = len(phi)
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    heading = np.where(speed < STILL_SPEED_MPS, 0.0, np.arctan2(velocity[:, 1], velocity[:, 0]))
+
+    # Alg. 1, lines 6-17 in log form: L_k = sum_i log T_i^k, T_i^k = strong if c(z_i) = k else absent,
+    # split as L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i) so each agent is visited once.
+    hw = h * w
+    if m:
+        head = agent_headings(detections.vel, labels, velocity)
+        flat, ls, la = lookup.grid_disk_values(grid, detections.pos, head)
+        ok = flat >= 0
+        fl = flat[ok]
+        absent_sum = np.bincount(fl, weights=la[ok], minlength=hw)
+        lab = np.broadcast_to(labels[:, None], flat.shape)[ok]
+        diff = np.bincount(lab * hw + fl, weights=(ls - la)[ok], minlength=kk * hw)
+        L = diff.reshape(kk, h, w) + absent_sum.reshape(1, h, w)
+    else:
+        L = np.zeros((kk, h, w))
+
+    # Alg. 1, line 5: q <- p(v = 0); times the walkable prior; body exclusion around each agent.
+    base = np.array(blind.p_unseen, dtype=np.float64)
+    if walkable is not None and cfg.use_walkable:
+        wk = np.asarray(walkable, dtype=bool)
+        if wk.shape != grid.shape:
+            raise ShapeError(f"occupancy_map: walkable shape {wk.shape} != grid {grid.shape}")
+        base *= wk
+    base.ravel()[exclusion_cells(grid, detections.pos, cfg.min_separation_m)] = 0.0
+    a, b = float(calibration.a), float(calibration.b)
+    q = _q(L, phi, base, a, b)
+    return OccupancyState(grid, lookup, L, phi, base, q, velocity, heading, a, b, cfg.min_separation_m)
+
+
+def occupancy_map(detections: Detections, communities: Communities, blind: BlindSpotGrid,
+                  lookup: TieLookup, calibration: Calibration, *, cfg: ImputationConfig,
+                  walkable: NDArray | None = None) -> OccupancyGrid:
+    r"""q(x) = p(o(x)=1 | Z), paper Eq. marginalized-2 and Eq. product_p(ties).
+
+    .. math:: q(x) = p_{unseen}(x)\, w(x) \sum_k \phi_k(x)\, \sigma\big(a L_k(x) + b\big)
+
+    Only cells within ``r_max`` of an agent get that agent's term (paper: "we only consider the
+    agents within a radius r_max"); the cost is O(M x disk cells).
+
+    Choices: ``w`` is the walkable prior (:mod:`socialfg.imputation.walkable`, beyond the paper;
+    ignored when ``walkable`` is None or ``cfg.use_walkable`` is false); q is 0 within
+    ``cfg.min_separation_m`` of a detection (a detected body leaves no room for a hidden one);
+    headings as in :func:`agent_headings`; the sensor model is the single Gaussian of ``lookup``
+    (``detections.cov`` is not used).
+
+    Args:
+        detections: M detections (positions and velocities, world frame).
+        communities: labels (M,), velocities (K, 2) and territories (K, H, W) on ``blind.grid``.
+        blind: p(v(x)=0) on the grid.
+        lookup: tie rasters.
+        calibration: logistic ``a, b``.
+        cfg: imputation settings (``min_separation_m``, ``use_walkable``).
+        walkable: (H, W) bool or None.
+    Returns:
+        q on ``blind.grid``, in [0, 1].
+    Raises:
+        ShapeError: labels, grids or walkable mask that do not match.
+    """
+    state = build_state(detections, communities, blind, lookup, calibration, cfg=cfg, walkable=walkable)
+    return OccupancyGrid(blind.grid, state.q)

@@ -1,0 +1,150 @@
+"""Community territories phi_k(x): a soft k-nearest-neighbour vote under an anisotropic
+Mahalanobis distance, paper §Communities (Eq. mahalanobis)."""
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialfg.config import CommunityConfig
+from socialfg.errors import ShapeError
+from socialfg.ties.communities import find_communities
+from socialfg.types import Communities, GridSpec
+
+logger = logging.getLogger(__name__)
+
+_STILL = 1e-9  # m/s; below this the velocity has no direction and Sigma = beta I
+
+
+def _inverse_axes(vel: NDArray, alpha: float, beta: float) -> tuple[NDArray, NDArray, NDArray]:
+    """Unit velocity directions (M, 2) and the inverse eigenvalues along (M,) and across (M,) them."""
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    moving = speed > _STILL
+    u = np.where(moving[:, None], vel / np.where(moving, speed, 1.0)[:, None], np.array([1.0, 0.0]))
+    return u, 1.0 / (alpha * np.where(moving, speed, 0.0) + beta), np.full(len(vel), 1.0 / beta)
+
+
+def mahalanobis_sq(x: NDArray, y: NDArray, vel: NDArray, *, alpha: float, beta: float) -> NDArray:
+    r"""Anisotropic distance from agent y to points x, paper Eq. mahalanobis (eq:mahalanobis).
+
+    .. math:: d(x, y) = (x - y)^\top \Sigma^{-1} (x - y)
+
+    where :math:`\Sigma` has its first eigenvector along the agent velocity :math:`v` with
+    eigenvalue :math:`\alpha \|v\| + \beta` and the second, across it, with eigenvalue
+    :math:`\beta`; so points ahead of or behind a walker are nearer than points beside it. For
+    :math:`\|v\| \approx 0` it is :math:`\Sigma = \beta I`.
+
+    Args:
+        x: (..., 2) float64, metres, world frame.
+        y: (2,) float64, metres, world frame: the agent.
+        vel: (2,) float64, m/s, world frame: the agent's velocity.
+        alpha: s (eigenvalue per m/s of speed, in m²·s/m); paper 0.2.
+        beta: m², > 0; paper 0.1.
+    Returns:
+        (...) float64, dimensionless (squared Mahalanobis distance).
+    Raises:
+        ShapeError: ``y`` or ``vel`` is not (2,), or ``x`` does not end in 2.
+    """
+    xa = np.asarray(x, dtype=np.float64)
+    ya = np.asarray(y, dtype=np.float64)
+    va = np.asarray(vel, dtype=np.float64)
+    if xa.shape[-1:] != (2,) or ya.shape != (2,) or va.shape != (2,):
+        raise ShapeError(f"mahalanobis_sq: expected x (..., 2), y (2,), vel (2,), found {xa.shape}, {ya.shape}, {va.shape}")
+    u, inv_along, inv_across = _inverse_axes(va[None], alpha, beta)
+    d = xa - ya
+    along = d[..., 0] * u[0, 0] + d[..., 1] * u[0, 1]
+    across = -d[..., 0] * u[0, 1] + d[..., 1] * u[0, 0]
+    return along**2 * inv_along[0] + across**2 * inv_across[0]
+
+
+def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpec, *,
+              cfg: CommunityConfig) -> NDArray:
+    r"""Territory :math:`\phi_k(x)` of every community on a grid, paper §Communities.
+
+    For every cell centre x, the squared Mahalanobis distance (:func:`mahalanobis_sq`) to every
+    agent i with its own :math:`\Sigma_i`; the ``n = min(knn_k, M)`` nearest vote, and
+    :math:`\phi_k(x)` is the fraction of them in community k.
+
+    Choice: the paper runs "a k-nearest neighbor classifier" and calls :math:`\phi_k(x)` a
+    probability; we take the soft vote (fraction of the n neighbours), not the hard majority, so
+    it sums to 1 over k in every cell. Ties in distance are broken by ``np.argpartition``.
+
+    Args:
+        pos: (M, 2) float64, metres, world frame.
+        vel: (M, 2) float64, m/s, world frame.
+        labels: (M,) int64 in [0, k), community of each agent.
+        k: number of communities K.
+        grid: the grid (H, W).
+        cfg: ``alpha``, ``beta``, ``knn_k``.
+    Returns:
+        (K, H, W) float64 in [0, 1], summing to 1 over K in every cell ((0, H, W) when M = 0).
+    Raises:
+        ShapeError: shapes differ, or labels outside [0, k).
+    """
+    p = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+    v = np.asarray(vel, dtype=np.float64).reshape(-1, 2)
+    lab = np.asarray(labels, dtype=np.int64)
+    m = len(p)
+    h, w = grid.shape
+    if v.shape != (m, 2) or lab.shape != (m,):
+        raise ShapeError(f"territory: expected pos (M, 2), vel (M, 2), labels (M,), found {p.shape}, {v.shape}, {lab.shape}")
+    if m and (lab.min() < 0 or lab.max() >= k):
+        raise ShapeError(f"territory: labels must lie in [0, {k}), found [{lab.min()}, {lab.max()}]")
+    if m == 0:
+        if k != 0:
+            raise ShapeError(f"territory: {k} communities but no agents")
+        return np.zeros((0, h, w))
+
+    # The scaled components are separable in x and y, so only two (H, W, M) adds and one sum of
+    # squares touch the full grid; float32 is ample for ranking neighbours.
+    u, inv_along, inv_across = _inverse_axes(v, cfg.alpha, cfg.beta)
+    sa, sc = np.sqrt(inv_along), np.sqrt(inv_across)
+    xs = grid.xs()[:, None] - p[:, 0]  # (W, M)
+    ys = grid.ys()[:, None] - p[:, 1]  # (H, M)
+    along = (ys * (u[:, 1] * sa)).astype(np.float32)[:, None, :] + (xs * (u[:, 0] * sa)).astype(np.float32)
+    across = (ys * (u[:, 0] * sc)).astype(np.float32)[:, None, :] - (xs * (u[:, 1] * sc)).astype(np.float32)
+    np.square(along, out=along)
+    np.square(across, out=across)
+    along += across
+    dist = along.reshape(h * w, m)
+
+    n = min(cfg.knn_k, m)
+    nearest = dist.argpartition(n - 1, axis=1)[:, :n] if n < m else np.broadcast_to(np.arange(m), (h * w, m))
+    votes = lab[nearest] + k * np.arange(h * w)[:, None]
+    counts = np.bincount(votes.ravel(), minlength=k * h * w).reshape(h * w, k)
+    return np.ascontiguousarray((counts / n).T.reshape(k, h, w))
+
+
+def community_of(phi: NDArray) -> NDArray:
+    """The most likely community of every cell (argmax over k of phi_k).
+
+    Args:
+        phi: (K, H, W) float64, territories.
+    Returns:
+        (H, W) int64 in [0, K); -1 everywhere when K = 0 (no community, not a failure).
+    """
+    f = np.asarray(phi, dtype=np.float64)
+    if f.ndim != 3:
+        raise ShapeError(f"community_of: expected phi (K, H, W), found {f.shape}")
+    if f.shape[0] == 0:
+        return np.full(f.shape[1:], -1, dtype=np.int64)
+    return f.argmax(axis=0).astype(np.int64)
+
+
+def build_communities(pos: NDArray, vel: NDArray, strong: NDArray, grid: GridSpec, *,
+                      cfg: CommunityConfig) -> Communities:
+    """Communities of the detections and their territories on ``grid``, paper §Communities.
+
+    Args:
+        pos: (M, 2) float64, metres, world frame.
+        vel: (M, 2) float64, m/s, world frame.
+        strong: (M, M) bool, strong ties among them.
+        grid: the grid of the territories.
+        cfg: the territory parameters.
+    Returns:
+        :class:`~socialfg.types.Communities` with labels, velocities and territories.
+    """
+    labels, velocity = find_communities(strong, vel)
+    phi = territory(pos, vel, labels, len(velocity), grid, cfg=cfg)
+    return Communities(labels=labels, velocity=velocity, territory=phi, grid=grid)
