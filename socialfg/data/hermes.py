@@ -16,8 +16,10 @@ logger = logging.getLogger(__name__)
 HERMES_COLUMNS = ("ID", "FRAME", "X", "Y", "Z")
 HERMES_FPS = 16.0
 CM_PER_M = 100.0
-WALL_PERCENTILES = (1.0, 99.0)  # x-extent of the walls: this range of the data's x ...
-WALL_MARGIN_M = 0.5  # ... widened by this much at both ends
+WALL_BIN_M = 0.5  # x-bins in which the corridor section is detected
+WALL_TOLERANCE_M = 0.2  # a head marker this far beyond a wall still counts as inside (body radius)
+WALL_INSIDE_FRACTION = 0.99  # a bin belongs to the walled section if this many of its rows are inside
+WALL_MIN_ROWS = 20  # bins with fewer rows are not judged
 _NAME = re.compile(r"^(uo|bo)-(\d+)-(\d+)-(\d+)")
 
 
@@ -63,14 +65,17 @@ def corridor_width_m(path: str | Path) -> float:
 def hermes_walls(path: str | Path, traj: Trajectories) -> Obstacles:
     """The two corridor walls ``y = 0`` and ``y = b_corridor`` (after the axis swap).
 
-    Choice: the experiment files do not give the length of the measured section, so the walls span
-    the 1st..99th percentile of the data's x, widened by 0.5 m at both ends (percentiles so that a
-    few people wandering far beyond the entrance or exit do not stretch the walls). Beyond the walls
-    people enter and leave the corridor through open space.
+    Choice: the files do not give the length of the walled section, so it is measured from the
+    data: x is cut into 0.5 m bins, and the walls span the longest contiguous run of bins, around the
+    median x, in which >= 99 % of the rows lie within the walls (0.2 m tolerance for the body
+    radius). Outside it people enter and leave through open space (for bo-360-075-075 this gives
+    x in [-4.5, 4.5] m, the paper's configuration). If no bin qualifies, the walls span the whole x
+    range of the data. (The simpler "1st..99th percentile of x +- 0.5 m" would put about 10 % of
+    the bi-directional rows inside the walls, where people fan out at the ends.)
 
     Args:
         path: the HERMES file (its name gives the corridor width).
-        traj: its trajectories (their x-extent gives the wall length).
+        traj: its trajectories (they give the wall length).
     Returns:
         Obstacles with 2 segments, metres, world frame.
     Raises:
@@ -79,6 +84,22 @@ def hermes_walls(path: str | Path, traj: Trajectories) -> Obstacles:
     b = corridor_width_m(path)
     if len(traj) == 0:
         raise DataFormatError(f"{path}: no trajectory rows to size the corridor walls from")
-    x0, x1 = np.percentile(traj.pos[:, 0], WALL_PERCENTILES)
-    x0, x1 = x0 - WALL_MARGIN_M, x1 + WALL_MARGIN_M
+    x, y = traj.pos[:, 0], traj.pos[:, 1]
+    inside = (y >= -WALL_TOLERANCE_M) & (y <= b + WALL_TOLERANCE_M)
+    lo = np.floor(x.min() / WALL_BIN_M) * WALL_BIN_M
+    k = np.floor((x - lo) / WALL_BIN_M).astype(np.int64)
+    n = np.bincount(k)
+    n_in = np.bincount(k, weights=inside)
+    good = (n >= WALL_MIN_ROWS) & (n_in >= WALL_INSIDE_FRACTION * np.maximum(n, 1))
+    c = int(np.floor((np.median(x) - lo) / WALL_BIN_M))
+    if not good[c]:
+        logger.warning("%s: no walled corridor section found in the data; walls span all x", path)
+        x0, x1 = float(x.min()), float(x.max())
+    else:
+        i0, i1 = c, c
+        while i0 > 0 and good[i0 - 1]:
+            i0 -= 1
+        while i1 + 1 < len(good) and good[i1 + 1]:
+            i1 += 1
+        x0, x1 = lo + i0 * WALL_BIN_M, lo + (i1 + 1) * WALL_BIN_M
     return Obstacles(np.array([[[x0, 0.0], [x1, 0.0]], [[x0, b], [x1, b]]]))

@@ -36,7 +36,7 @@ def load_map_xml(path: str | Path) -> Obstacles:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
         line, col = exc.position
-        raise DataFormatError(f"{p}: line {line}, column {col}: invalid XML ({exc.msg if hasattr(exc, 'msg') else exc})") from exc
+        raise DataFormatError(f"{p}: line {line}, column {col}: invalid XML ({exc})") from exc
     # document-order line numbers of the <Line> tags, for messages only
     line_no = [text.count("\n", 0, m.start()) + 1 for m in _LINE_TAG.finditer(text)]
     segs = []

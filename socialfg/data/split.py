@@ -1,8 +1,6 @@
 """Temporal train/test split of a trajectory table (paper: 70:30)."""
 from __future__ import annotations
 
-import numpy as np
-
 from socialfg.errors import InputError
 from socialfg.types import Trajectories
 

@@ -135,8 +135,8 @@ def load_ucy(path: str | Path, *, homography: str | Path | None = None) -> Traje
         DataFormatError: missing/garbled vsp or H, counts that do not match, frames that decrease.
     """
     p = Path(path)
-    h = load_homography(homography if homography is not None else p.with_name("H.txt"))
     splines = read_vsp(p)
+    h = load_homography(homography if homography is not None else p.with_name("H.txt"))
     frames, agents, poss = [], [], []
     dropped = 0
     for s, (pts, line) in enumerate(splines):

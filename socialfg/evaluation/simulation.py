@@ -20,6 +20,7 @@ from socialfg.config import Config
 from socialfg.detection import oracle_detections
 from socialfg.geometry import heading_from_velocity
 from socialfg.sensing import (
+    BlindSpotMapper,
     blind_spot_grid,
     body_circles,
     local_grid,
@@ -121,6 +122,7 @@ def robot_frames(
     dt = sample_period_s(traj)
     window = int(round(cfg.ties.t_c_s / dt)) + 1
     history: deque = deque(maxlen=window)
+    mapper = BlindSpotMapper(cfg=cfg.sensing)
     sensing_rng, det_rng = rng.spawn(2)
     for k, frame in enumerate(path.frame):
         if frame > last_wanted:
@@ -142,7 +144,7 @@ def robot_frames(
         if int(frame) not in wanted:
             continue
         grid = local_grid(path.pos[k], cfg.sensing)
-        blind = blind_spot_grid(scan, grid, cfg=cfg.sensing)
+        blind = blind_spot_grid(scan, grid, cfg=cfg.sensing, mapper=mapper)
         t2b = time.perf_counter()
         vis, _, n_sub = person_visibility(scan, circles, owner, ids, cfg=cfg.sensing)
         t3 = time.perf_counter()

@@ -1,14 +1,15 @@
-r"""Calibration of the tie score into a probability, beyond the paper (see occupancy.py).
+r"""Calibration of the tie score into a probability, beyond the paper (see ``occupancy.py``).
 
 The paper's :math:`p(o \mid v=0, c_k, Z)` is only "proportional to" the product of tie maps. We
-fit :math:`p = \sigma(a f + b)` with :math:`f = L_{k^*}(x)` (the log tie product of the most likely
-community, :math:`k^* = \arg\max_k \phi_k(x)`) on unseen cells of the *training* split, where the
+fit :math:`p = \sigma(a f + b)` with :math:`f = L_{k^*}(x)`, the log tie product of the most likely
+community :math:`k^* = \arg\max_k \phi_k(x)`, on unseen cells of the *training* split, where the
 hidden people are known.
 """
 from __future__ import annotations
 
 import logging
 import math
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,4 +24,125 @@ from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections
 
 logger = logging.getLogger(__name__)
 
-UNSEEN_MIN: Default = 1.0 - 1e-9 if False else None  # placeholder replaced below
+RIDGE: Final = 1e-3  # L2 penalty on the standardised slope and intercept (keeps separable data finite)
+UNSEEN_MIN: Final = 1.0 - 1e-9  # a cell counts as unseen when p_unseen >= this
+
+
+def fit_calibration(features: NDArray, labels: NDArray, *, label_radius_m: float,
+                    max_iter: int = 100, tol: float = 1e-10) -> Calibration:
+    r"""Logistic regression :math:`p = \sigma(a f + b)` by damped Newton (IRLS) with a tiny ridge.
+
+    The feature is standardised, the penalised log-likelihood
+    :math:`\sum_n [y_n \log p_n + (1-y_n)\log(1-p_n)] - \tfrac{\lambda}{2}(a'^2 + b'^2)`,
+    :math:`\lambda` = :data:`RIDGE`, is maximised (strictly concave, so Newton with step halving
+    converges), and ``a, b`` are mapped back to the raw feature.
+
+    Choice (degenerate data): with no samples the default ``Calibration(1, 0)`` is returned; when
+    all labels are equal, or the feature is constant, the slope is kept at ``a = 1`` (the tie
+    score's odds) and ``b = logit(r) - mean(f)`` with the Laplace rate
+    ``r = (n_pos + 1) / (n + 2)``, so q equals the observed base rate at the mean feature.
+
+    Args:
+        features: (n,) float64 log tie products.
+        labels: (n,) bool, a hidden person within ``label_radius_m`` of the cell.
+        label_radius_m: metres, stored in the result.
+        max_iter, tol: Newton iterations and convergence tolerance on the step.
+    Returns:
+        the calibration.
+    Raises:
+        ShapeError: features and labels of different lengths or non-finite features.
+        ConvergenceError: Newton did not converge in ``max_iter`` iterations.
+    """
+    f = np.asarray(features, dtype=np.float64).reshape(-1)
+    y = np.asarray(labels, dtype=bool).reshape(-1)
+    if len(f) != len(y):
+        raise ShapeError(f"fit_calibration: {len(f)} features but {len(y)} labels")
+    if not np.all(np.isfinite(f)):
+        raise ShapeError("fit_calibration: features contain NaN or inf")
+    n = len(f)
+    if n == 0:
+        return Calibration(1.0, 0.0, label_radius_m)
+    n_pos = int(y.sum())
+    mu, sd = float(f.mean()), float(f.std())
+    if n_pos in (0, n) or sd < 1e-12:
+        r = (n_pos + 1) / (n + 2)
+        b = math.log(r / (1 - r))
+        logger.info("fit_calibration: degenerate data (%d of %d positive); a = 1, b = %.3f", n_pos, n, b)
+        return Calibration(1.0, b - mu, label_radius_m)
+    x = np.stack([(f - mu) / sd, np.ones(n)], axis=1)
+    yf = y.astype(np.float64)
+    w = np.zeros(2)
+
+    def objective(w_: NDArray) -> float:
+        z = x @ w_
+        # log sigma(z) = -logaddexp(0, -z); log(1 - sigma(z)) = -logaddexp(0, z)
+        return float(-(yf * np.logaddexp(0, -z) + (1 - yf) * np.logaddexp(0, z)).sum() - 0.5 * RIDGE * w_ @ w_)
+
+    obj = objective(w)
+    for _ in range(max_iter):
+        p = expit(x @ w)
+        grad = x.T @ (yf - p) - RIDGE * w
+        hess = (x * (p * (1 - p))[:, None]).T @ x + RIDGE * np.eye(2)
+        step = np.linalg.solve(hess, grad)
+        t = 1.0
+        while t > 1e-8:
+            cand = objective(w + t * step)
+            if cand >= obj - 1e-12:
+                break
+            t *= 0.5
+        w = w + t * step
+        obj = objective(w)
+        if np.max(np.abs(t * step)) < tol * (1 + np.max(np.abs(w))):
+            break
+    else:
+        raise ConvergenceError(f"fit_calibration: Newton did not converge in {max_iter} iterations")
+    a = w[0] / sd
+    b = w[1] - a * mu
+    return Calibration(float(a), float(b), label_radius_m)
+
+
+def calibration_samples(detections: Detections, communities: Communities, blind: BlindSpotGrid,
+                        lookup: TieLookup, hidden_pos: NDArray, *, robot_pos: NDArray,
+                        cfg: ImputationConfig, walkable: NDArray | None = None,
+                        label_radius_m: float, rng: np.random.Generator | None = None,
+                        max_samples: int = 2000) -> tuple[NDArray, NDArray]:
+    r"""Training pairs (feature, label) for :func:`fit_calibration` from one training frame.
+
+    Cells: unseen (``p_unseen >= 1 - 1e-9``), walkable, farther than ``cfg.min_separation_m`` from
+    every detection (where q can be non-zero) and within ``cfg.r_nav_m`` of the robot. Feature:
+    :math:`L_{k^*}(x)`, :math:`k^* = \arg\max_k \phi_k(x)`. Label: a hidden person (``hidden_pos``,
+    ground truth, *training split only*) within ``label_radius_m`` of the cell centre.
+
+    Args:
+        detections, communities, blind, lookup, walkable, cfg: as :func:`occupancy_map`.
+        hidden_pos: (P, 2) float64, metres, world frame: people present but not detected.
+        robot_pos: (2,) float64, metres, world frame.
+        label_radius_m: metres.
+        rng: used to subsample when more than ``max_samples`` cells qualify (None: first cells).
+        max_samples: at most this many cells.
+    Returns:
+        features (n,) float64 and labels (n,) bool.
+    """
+    st = build_state(detections, communities, blind, lookup, Calibration(), cfg=cfg, walkable=walkable)
+    grid = blind.grid
+    cells = disk_cells(grid, robot_pos, cfg.r_nav_m)
+    pu = blind.p_unseen.ravel()[cells]
+    cells = cells[(pu >= UNSEEN_MIN) & (st.base.ravel()[cells] > 0)]
+    if len(cells) > max_samples:
+        if rng is not None:
+            cells = np.sort(rng.choice(cells, size=max_samples, replace=False))
+        else:
+            cells = cells[:max_samples]
+    kk, h, w = st.L.shape
+    kstar = np.argmax(st.phi.reshape(kk, -1)[:, cells], axis=0)
+    feat = st.L.reshape(kk, -1)[kstar, cells]
+    hp = np.asarray(hidden_pos, dtype=np.float64).reshape(-1, 2)
+    iy, ix = np.divmod(cells, w)
+    cx = grid.origin[0] + (ix + 0.5) / grid.cells_per_m
+    cy = grid.origin[1] + (iy + 0.5) / grid.cells_per_m
+    if len(hp):
+        d2 = (cx[:, None] - hp[None, :, 0]) ** 2 + (cy[:, None] - hp[None, :, 1]) ** 2
+        lab = np.any(d2 <= label_radius_m**2, axis=1)
+    else:
+        lab = np.zeros(len(cells), dtype=bool)
+    return feat, lab

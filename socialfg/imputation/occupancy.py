@@ -25,7 +25,6 @@ from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import expit
 
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
@@ -95,12 +94,14 @@ class OccupancyState:
         lookup: the tie rasters.
         L: (K', H, W) float64, :math:`L_k(x)` (Alg. 1 lines 6-17 in log form).
         phi: (K', H, W) float64 territories :math:`\phi_k` (read-only, shared).
+        phi_half, phi_sum_half: ``phi / 2`` and its sum over k (for the tanh form of the sigmoid).
         base: (H, W) float64, ``p_unseen * walkable``, 0 within ``min_separation_m`` of any agent.
         q: (H, W) float64 in [0, 1].
         velocity: (K', 2) float64, m/s, community velocities.
         heading: (K',) float64, radians, heading given to a virtual agent of each community.
         a, b: calibration.
         min_separation_m: body exclusion radius, metres.
+        active: ``(row0, row1, col0, col1)`` bounding box of ``base > 0`` (q is 0 outside).
 
     Choice: with no detections (K = 0) there is a single pseudo-community (K' = 1) with
     ``L = 0``, ``phi = 1`` and zero velocity, so q is the calibrated prior ``sigma(b)`` in the unseen
@@ -111,6 +112,8 @@ class OccupancyState:
     lookup: TieLookup
     L: NDArray
     phi: NDArray
+    phi_half: NDArray
+    phi_sum_half: NDArray
     base: NDArray
     q: NDArray
     velocity: NDArray
@@ -118,12 +121,15 @@ class OccupancyState:
     a: float
     b: float
     min_separation_m: float
+    active: tuple[int, int, int, int] = (0, 0, 0, 0)
+    _scratch: NDArray | None = None
 
     def copy(self) -> "OccupancyState":
         """A copy whose mutable maps (``L``, ``base``, ``q``) are independent."""
-        return OccupancyState(self.grid, self.lookup, self.L.copy(), self.phi, self.base.copy(),
+        return OccupancyState(self.grid, self.lookup, self.L.copy(), self.phi, self.phi_half,
+                              self.phi_sum_half, self.base.copy(),
                               self.q.copy(), self.velocity, self.heading, self.a, self.b,
-                              self.min_separation_m)
+                              self.min_separation_m, self.active)
 
     def add_agent(self, iy: int, ix: int, community: int) -> None:
         """Add a virtual agent at the centre of cell ``(iy, ix)`` and update the maps there.
@@ -140,19 +146,35 @@ class OccupancyState:
         c0, c1 = max(ix - m, 0), min(ix + m + 1, w)
         bs = box[:, r0 - iy + m:r1 - iy + m, c0 - ix + m:c1 - ix + m]
         self.L[:, r0:r1, c0:c1] += bs[1]
-        self.L[community, r0:r1, c0:c1] += bs[0] - bs[1]
+        self.L[community, r0:r1, c0:c1] += bs[2]
         pos = self.grid.origin + (np.array([ix, iy], dtype=np.float64) + 0.5) / self.grid.cells_per_m
-        excl = exclusion_cells(self.grid, pos[None], self.min_separation_m)
-        self.base.ravel()[excl] = 0.0
-        self.q[r0:r1, c0:c1] = _q(self.L[:, r0:r1, c0:c1], self.phi[:, r0:r1, c0:c1],
-                                  self.base[r0:r1, c0:c1], self.a, self.b)
+        self.base.ravel()[exclusion_cells(self.grid, pos[None], self.min_separation_m)] = 0.0
+        # q only changes where base > 0: clip the block to the bounding box of that region.
+        a0, a1, b0, b1 = self.active
+        r0, r1, c0, c1 = max(r0, a0), min(r1, a1), max(c0, b0), min(c1, b1)
+        if r1 <= r0 or c1 <= c0:
+            return
+        kk = self.L.shape[0]
+        if self._scratch is None or self._scratch.shape[1] < 2 * m + 1:
+            self._scratch = np.empty((kk, 2 * m + 1, 2 * m + 1))
+        _q(self.L[:, r0:r1, c0:c1], self.phi_half[:, r0:r1, c0:c1], self.phi_sum_half[r0:r1, c0:c1],
+           self.base[r0:r1, c0:c1], 0.5 * self.a, 0.5 * self.b, out=self.q[r0:r1, c0:c1],
+           scratch=self._scratch[:, :r1 - r0, :c1 - c0])
 
 
-def _q(L: NDArray, phi: NDArray, base: NDArray, a: float, b: float) -> NDArray:
-    """Eq. product_p(ties) on a block: ``base * sum_k phi_k * sigmoid(a L_k + b)``."""
-    p = expit(a * L + b)
-    p *= phi
-    return base * p.sum(axis=0)
+def _q(L: NDArray, phi_half: NDArray, phi_sum_half: NDArray, base: NDArray, a_half: float,
+       b_half: float, *, out: NDArray, scratch: NDArray | None = None) -> None:
+    r"""Eq. product_p(ties) on a block: ``base * sum_k phi_k * sigmoid(a L_k + b)`` into ``out``.
+
+    Uses :math:`\sigma(z) = (1 + \tanh(z/2)) / 2` (no overflow, faster than ``expit``).
+    """
+    t = np.multiply(L, a_half, out=scratch)
+    t += b_half
+    np.tanh(t, out=t)
+    t *= phi_half
+    np.sum(t, axis=0, out=out)
+    out += phi_sum_half
+    out *= base
 
 
 def build_state(detections: Detections, communities: Communities, blind: BlindSpotGrid,
@@ -189,16 +211,9 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
 
     # Alg. 1, lines 6-17 in log form: L_k = sum_i log T_i^k, T_i^k = strong if c(z_i) = k else absent,
     # split as L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i) so each agent is visited once.
-    hw = h * w
     if m:
-        head = agent_headings(detections.vel, labels, velocity)
-        flat, ls, la = lookup.grid_disk_values(grid, detections.pos, head)
-        ok = flat >= 0
-        fl = flat[ok]
-        absent_sum = np.bincount(fl, weights=la[ok], minlength=hw)
-        lab = np.broadcast_to(labels[:, None], flat.shape)[ok]
-        diff = np.bincount(lab * hw + fl, weights=(ls - la)[ok], minlength=kk * hw)
-        L = diff.reshape(kk, h, w) + absent_sum.reshape(1, h, w)
+        L = _detection_logs(grid, lookup, detections.pos, agent_headings(detections.vel, labels, velocity),
+                            labels, kk)
     else:
         L = np.zeros((kk, h, w))
 
@@ -211,8 +226,40 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
         base *= wk
     base.ravel()[exclusion_cells(grid, detections.pos, cfg.min_separation_m)] = 0.0
     a, b = float(calibration.a), float(calibration.b)
-    q = _q(L, phi, base, a, b)
-    return OccupancyState(grid, lookup, L, phi, base, q, velocity, heading, a, b, cfg.min_separation_m)
+    phi_half = 0.5 * phi
+    phi_sum_half = phi_half.sum(axis=0)
+    q = np.empty((h, w))
+    _q(L, phi_half, phi_sum_half, base, 0.5 * a, 0.5 * b, out=q)
+    rows = np.flatnonzero(base.any(axis=1))
+    cols = np.flatnonzero(base.any(axis=0))
+    active = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) if len(rows) else (0, 0, 0, 0)
+    return OccupancyState(grid, lookup, L, phi, phi_half, phi_sum_half, base, q, velocity, heading, a, b,
+                          cfg.min_separation_m, active)
+
+
+def _detection_logs(grid: GridSpec, lookup: TieLookup, pos: NDArray, head: NDArray, labels: NDArray,
+                    kk: int) -> NDArray:
+    """(K', H, W) L_k of the detections (Alg. 1 lines 6-17 in log form).
+
+    ``L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i)``, so each agent is looked up once;
+    the sums are scattered with ``bincount`` on a grid padded by the disk radius (no masking).
+    """
+    h, w = grid.shape
+    off = lookup.disk_offsets(grid.cells_per_m)
+    pad = int(np.abs(off).max())
+    iy, ix, ls, la = lookup.grid_disk_values(grid, pos, head)
+    near = (iy >= -pad) & (iy < h + pad) & (ix >= -pad) & (ix < w + pad)
+    if not np.all(near):  # disks entirely off the grid
+        iy, ix, ls, la, labels = iy[near], ix[near], ls[near], la[near], labels[near]
+    hp2, wp2 = h + 4 * pad, w + 4 * pad
+    cell = (iy + 2 * pad) * wp2 + (ix + 2 * pad)
+    idx = cell[:, None] + (off[:, 0] * wp2 + off[:, 1])[None, :]
+    hw2 = hp2 * wp2
+    absent = np.bincount(idx.ravel(), weights=la.ravel(), minlength=hw2)
+    idx += (labels * hw2)[:, None]
+    diff = np.bincount(idx.ravel(), weights=(ls - la).ravel(), minlength=kk * hw2)
+    full = diff.reshape(kk, hp2, wp2) + absent.reshape(1, hp2, wp2)
+    return np.ascontiguousarray(full[:, 2 * pad:2 * pad + h, 2 * pad:2 * pad + w])
 
 
 def occupancy_map(detections: Detections, communities: Communities, blind: BlindSpotGrid,

@@ -85,11 +85,11 @@ def body_circles(pos: NDArray, vel: NDArray, heading: NDArray, agent_id: NDArray
     return circles, np.repeat(aid, 2)
 
 
-def ray_layout(angles: NDArray) -> tuple[float, float, int]:
-    """First angle, step and rays per full turn of an evenly spaced ray fan (robot frame, radians)."""
+def ray_layout(angles: NDArray) -> tuple[float, float, bool]:
+    """First angle, step and whether the fan closes a full turn (evenly spaced, robot frame, rad)."""
     r = len(angles)
     step = float((angles[-1] - angles[0]) / (r - 1)) if r > 1 else 2.0 * np.pi
-    return float(angles[0]), step, max(r, int(round(2.0 * np.pi / step)))
+    return float(angles[0]), step, abs(step * r - 2.0 * np.pi) < 1e-9 * r
 
 
 def ray_circle_pairs(pose: NDArray, angles: NDArray, circles: NDArray, *,
@@ -111,7 +111,7 @@ def ray_circle_pairs(pose: NDArray, angles: NDArray, circles: NDArray, *,
     Returns:
         ray: (X,) int64 ray index; circle: (X,) int64 circle index; s: (X,) float64 metres.
     """
-    a0, step, turn = ray_layout(angles)
+    a0, step, _ = ray_layout(angles)
     n_rays = len(angles)
     d = circles[:, :2] - pose[None, :2]
     dist = np.hypot(d[:, 0], d[:, 1])
@@ -123,14 +123,17 @@ def ray_circle_pairs(pose: NDArray, angles: NDArray, circles: NDArray, *,
     half = np.arcsin(rad[cand] / dist[cand])
     bearing = np.arctan2(d[cand, 1], d[cand, 0]) - pose[2] - a0
     bearing = np.mod(bearing, 2.0 * np.pi)  # in [0, 2 pi) from the first ray
-    lo = np.floor((bearing - half) / step).astype(np.int64)
-    hi = np.ceil((bearing + half) / step).astype(np.int64)
-    count = hi - lo + 1
+    # Candidates around the bearing and one turn below it, so circles straddling the first ray
+    # (bearing just under 2 pi) reach rays 0, 1, ...; indices outside the fan are dropped.
+    bearing = np.concatenate([bearing, bearing - 2.0 * np.pi])
+    half = np.concatenate([half, half])
+    cand = np.concatenate([cand, cand])
+    lo = np.maximum(np.floor((bearing - half) / step).astype(np.int64), 0)
+    hi = np.minimum(np.ceil((bearing + half) / step).astype(np.int64), n_rays - 1)
+    count = np.maximum(hi - lo + 1, 0)
     circle = np.repeat(cand, count)
     first = np.repeat(np.cumsum(count) - count, count)
-    ray = np.mod(np.repeat(lo, count) + np.arange(len(circle)) - first, turn)
-    in_fan = ray < n_rays
-    ray, circle = ray[in_fan], circle[in_fan]
+    ray = np.repeat(lo, count) + np.arange(len(circle)) - first
     world = angles[ray] + pose[2]
     dc = d[circle]
     b = np.cos(world) * dc[:, 0] + np.sin(world) * dc[:, 1]

@@ -33,14 +33,14 @@ def local_grid(robot_pos: NDArray, cfg: SensingConfig) -> GridSpec:
 
 
 class BlindSpotMapper:
-    """Turns scans into blind-spot grids, caching each cell's range and bearing from the robot.
+    r"""Turns scans into blind-spot grids, caching each cell's range and bearing from the robot.
 
     The cache holds one geometry, keyed by the grid shape, its cells per metre, the grid origin's
     offset from the robot and the scan's ray layout; grids from :func:`local_grid` always share it,
     so one mapper per robot run computes the per-cell geometry once.
 
     Choice (paper silent on the rasterisation): a cell is ``seen_free`` when its centre's range
-    :math:`\\rho` from the robot satisfies ``range_min_m <= rho <= d_i - margin`` for the ray
+    :math:`\rho` from the robot satisfies ``range_min_m <= rho <= d_i - margin`` for the ray
     ``i`` nearest to the centre's bearing, where ``d_i`` is the ray's return and ``margin`` is one
     cell size, so the cell holding the hit surface (a leg) is never called free. A ray without a
     return (nothing within range, or a dropout) counts as free out to ``range_max_m``. Everything
@@ -54,10 +54,10 @@ class BlindSpotMapper:
         self._cfg = cfg
         self._key: tuple | None = None
         self._rho: NDArray | None = None
-        self._k: NDArray | None = None
+        self._bearing: NDArray | None = None
 
-    def _prepare(self, grid: GridSpec, scan: Scan) -> tuple[NDArray, NDArray, float, int]:
-        a0, step, turn = ray_layout(scan.angles)
+    def _prepare(self, grid: GridSpec, scan: Scan) -> tuple[NDArray, NDArray, float, bool]:
+        a0, step, full = ray_layout(scan.angles)
         offset = grid.origin - scan.pose[:2]
         key = (grid.shape, float(grid.cells_per_m), tuple(np.round(offset, _KEY_DECIMALS)),
                len(scan.angles), round(a0, _KEY_DECIMALS), round(step, 12))
@@ -67,21 +67,26 @@ class BlindSpotMapper:
             ys = offset[1] + (np.arange(h) + 0.5) / grid.cells_per_m
             dx, dy = np.meshgrid(xs, ys)
             self._rho = np.hypot(dx, dy)
-            # World bearing of each cell centre in ray steps from the first ray (pose heading 0);
-            # offset by whole turns so it stays non-negative after any heading is subtracted.
-            self._k = np.mod(np.arctan2(dy, dx) - a0, 2.0 * np.pi) / step + 2 * turn
+            # World bearing of each cell centre from the first ray at heading 0, in [0, 2 pi).
+            self._bearing = np.mod(np.arctan2(dy, dx) - a0, 2.0 * np.pi)
             self._key = key
-        return self._rho, self._k, step, turn
+        return self._rho, self._bearing, step, full
 
     def __call__(self, scan: Scan, grid: GridSpec) -> BlindSpotGrid:
         """The blind-spot grid of ``scan`` on ``grid`` (see the class docstring for the rule)."""
         cfg = self._cfg
-        rho, k, step, turn = self._prepare(grid, scan)
+        rho, bearing, step, full = self._prepare(grid, scan)
         r = len(scan.angles)
-        shift = np.mod(scan.pose[2], 2.0 * np.pi) / step  # in [0, turn)
-        idx = np.rint(k - shift).astype(np.int64) % turn
-        in_fov = idx < r
-        if r < turn:
+        rel = bearing - np.mod(scan.pose[2], 2.0 * np.pi)  # in (-2 pi, 2 pi)
+        rel += np.where(rel < 0.0, 2.0 * np.pi, 0.0)
+        idx = np.rint(rel / step).astype(np.int64)
+        if full:
+            idx[idx >= r] -= r  # a bearing just under 2 pi is nearest to the first ray
+            in_fov = True
+        else:
+            # Within half a step before the first ray still belongs to it.
+            idx[np.rint((rel - 2.0 * np.pi) / step) == 0] = 0
+            in_fov = idx < r
             idx = np.minimum(idx, r - 1)
         margin = 1.0 / grid.cells_per_m
         reach = np.where(np.isfinite(scan.ranges), scan.ranges - margin, cfg.range_max_m)
@@ -119,7 +124,7 @@ def person_visibility(scan: Scan, circles: NDArray, owner: NDArray, agent_ids: N
     ``visible_frac`` 0.0 rather than NaN; callers keep only ``n_subtended > 0``.
 
     Args:
-        scan: the scan simulated from these ``circles`` (same pose and time).
+        scan: the scan simulated from these ``circles`` (same pose and time; evenly spaced angles).
         circles: (C, 3) float64 ``[x, y, r]``, metres, world frame.
         owner: (C,) int64 agent id of each circle.
         agent_ids: (P,) int64 distinct ids of the people to score.
@@ -140,7 +145,8 @@ def person_visibility(scan: Scan, circles: NDArray, owner: NDArray, agent_ids: N
     order = np.argsort(ids, kind="stable")
     sorted_ids = ids[order]
     if np.any(sorted_ids[1:] == sorted_ids[:-1]):
-        raise InputError(f"person_visibility: agent_ids must be distinct, found {p - len(np.unique(ids))} duplicates")
+        dup = p - len(np.unique(ids))
+        raise InputError(f"person_visibility: agent_ids must be distinct, found {dup} duplicates")
     circles = np.asarray(circles, dtype=np.float64).reshape(-1, 3)
     owner = np.asarray(owner, dtype=np.int64).reshape(-1)
     slot = np.clip(np.searchsorted(sorted_ids, owner), 0, p - 1)

@@ -68,8 +68,9 @@ class TieLookup:
 
     Choice: nodes with ``r > r_max`` are set to log 1 = 0 after filtering: the paper only uses
     agents within ``r_max`` of a query point, so an agent contributes no term beyond ``r_max``.
-    Lookups are bilinear, hence continuous everywhere (the term fades to 0 over one raster cell at
-    the rim), which keeps incremental and full map updates numerically equal.
+    Lookups take the nearest raster node (the raster is finer than the grid and already smooth
+    after the sensor filter); grid lookups and the boxes of virtual agents use the same arithmetic
+    so incremental and full map updates agree.
 
     Args:
         model: tie histograms (``r_edges``, ``theta_edges``, ``strong``, ``absent``).
@@ -87,7 +88,8 @@ class TieLookup:
         self.cells_per_m = float(cells_per_m)
         self.sensor_sigma_m = float(sensor_sigma_m)
         self.r_max_m = model.r_max_m
-        self.n = int(math.ceil(self.r_max_m * self.cells_per_m)) + 2  # half-size in nodes
+        # Half-size in nodes: r_max plus a 0.5 m margin, so that grids of >= 4 cells/m stay inside.
+        self.n = int(math.ceil((self.r_max_m + 0.5) * self.cells_per_m)) + 2
         size = 2 * self.n + 1
         c = (np.arange(size) - self.n) / self.cells_per_m
         gx, gy = np.meshgrid(c, c)  # [j, i] = (y, x)
@@ -112,6 +114,7 @@ class TieLookup:
         self._size = size
         self._box_cache: dict[tuple[float, float], NDArray] = {}
         self._disk_cache: dict[float, NDArray] = {}
+        self._disk_cache_f: dict[float, tuple[NDArray, NDArray]] = {}
 
     # -- raw raster access -------------------------------------------------------------------
 
@@ -120,20 +123,44 @@ class TieLookup:
         return self._log[_kind_index(kind)]
 
     def _local_log(self, local: NDArray) -> NDArray:
-        """Bilinear log values of both kinds at agent-frame points (..., 2) -> (2, ...)."""
-        u = np.clip(local[..., 0] * self.cells_per_m + self.n, 0.0, self._size - 1.0)
-        v = np.clip(local[..., 1] * self.cells_per_m + self.n, 0.0, self._size - 1.0)
-        i0 = np.minimum(u.astype(np.int64), self._size - 2)
-        j0 = np.minimum(v.astype(np.int64), self._size - 2)
-        fu = u - i0
-        fv = v - j0
-        k00 = j0 * self._size + i0
-        f = self._flat
-        v00 = f[:, k00]
-        v01 = f[:, k00 + 1]
-        v10 = f[:, k00 + self._size]
-        v11 = f[:, k00 + self._size + 1]
-        return (v00 + fu * (v01 - v00)) * (1.0 - fv) + (v10 + fu * (v11 - v10)) * fv
+        """Nearest-node log values of both kinds at agent-frame points (..., 2) -> (2, ...)."""
+        u = np.clip(local[..., 0] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
+        v = np.clip(local[..., 1] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
+        k = v.astype(np.int64) * self._size + u.astype(np.int64)
+        return np.stack([self._flat[0][k], self._flat[1][k]])
+
+    def _offset_log(self, oy: NDArray, ox: NDArray, grid_cpm: float, heading: NDArray,
+                    shift: NDArray) -> tuple[NDArray, NDArray]:
+        """Log values of both kinds at cells ``(oy, ox)`` from M agents (the hot path).
+
+        Agent i sees cell offset ``d = (ox, oy) / grid_cpm + shift_i`` (world frame, metres) at
+        :math:`R_i^\top d`; the raster node is the nearest one. Offsets must stay inside the
+        raster (checked by :meth:`disk_offsets`).
+
+        Args:
+            oy, ox: (n,) float64 cell offsets.
+            grid_cpm: grid cells per metre.
+            heading: (M,) radians.
+            shift: (M, 2) metres, world frame.
+        Returns:
+            two (M, n) float64 arrays, strong and absent.
+        """
+        c = np.cos(heading)[:, None]
+        s = np.sin(heading)[:, None]
+        sc = self.cells_per_m / grid_cpm
+        half = self.n + 0.5
+        bx = self.cells_per_m * (c[:, 0] * shift[:, 0] + s[:, 0] * shift[:, 1]) + half
+        by = self.cells_per_m * (-s[:, 0] * shift[:, 0] + c[:, 0] * shift[:, 1]) + half
+        ux = (c * sc) * ox
+        ux += (s * sc) * oy
+        ux += bx[:, None]
+        uy = (-s * sc) * ox
+        uy += (c * sc) * oy
+        uy += by[:, None]
+        k = uy.astype(np.int64)
+        k *= self._size
+        k += ux.astype(np.int64)
+        return np.take(self._flat[0], k), np.take(self._flat[1], k)
 
     # -- public lookups ----------------------------------------------------------------------
 
@@ -146,7 +173,8 @@ class TieLookup:
             heading_i: radians, world frame.
             points: (n, 2) float64, metres, world frame.
         Returns:
-            (n,) float64 log values; 0 (log of the padding 1) beyond ``r_max``.
+            (n,) float64 log values (nearest raster node); 0 (log of the padding 1) beyond
+            :attr:`support_m`.
         """
         k = _kind_index(kind)
         local = to_local(np.asarray(points, dtype=np.float64).reshape(-1, 2), pos_i, heading_i)
@@ -154,87 +182,95 @@ class TieLookup:
 
     def disk_offsets(self, cells_per_m: float) -> NDArray:
         """(n, 2) int64 ``(dy, dx)`` cell offsets covering every cell within :attr:`support_m` of
-        any point of the centre cell, for a grid of ``cells_per_m`` (cached)."""
+        any point of the centre cell, for a grid of ``cells_per_m`` (cached).
+
+        Raises:
+            InputError: a grid so coarse that the disk leaves the raster.
+        """
         key = float(cells_per_m)
         off = self._disk_cache.get(key)
         if off is None:
             rad = self.support_m * key + math.sqrt(0.5) + 1e-9
+            if (rad + math.sqrt(0.5)) / key > self.extent_m:
+                raise InputError(f"TieLookup: grid of {key} cells/m too coarse for the raster extent")
             m = int(math.ceil(rad))
             dy, dx = np.mgrid[-m:m + 1, -m:m + 1]
             keep = np.hypot(dy, dx) <= rad
             off = np.stack([dy[keep], dx[keep]], axis=1).astype(np.int64)
             off.setflags(write=False)
             self._disk_cache[key] = off
+            self._disk_cache_f[key] = (off[:, 0].astype(np.float64), off[:, 1].astype(np.float64))
         return off
 
     def grid_disk_values(self, grid: GridSpec, pos: NDArray, heading: NDArray
-                         ) -> tuple[NDArray, NDArray, NDArray]:
-        """Log tie maps of many agents at the grid cells within ``r_max`` of each (vectorised).
+                         ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Log tie maps of many agents at the grid cells within reach of each (vectorised).
 
         Args:
             grid: the occupancy grid.
             pos: (M, 2) float64, metres, world frame.
             heading: (M,) float64, radians, world frame.
         Returns:
-            flat: (M, n) int64 flat cell index ``iy * W + ix``, -1 where the cell is off the grid;
-            log_strong, log_absent: (M, n) float64 (0 where ``flat == -1``).
+            iy, ix: (M,) int64 cell of each agent (may lie off the grid);
+            log_strong, log_absent: (M, n) float64 at the cells ``(iy + dy, ix + dx)`` for the
+            offsets of :meth:`disk_offsets` (cells off the grid included).
         """
         pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
         heading = np.asarray(heading, dtype=np.float64).reshape(-1)
         if len(heading) != len(pos):
             raise ShapeError(f"grid_disk_values: {len(pos)} positions but {len(heading)} headings")
-        off = self.disk_offsets(grid.cells_per_m)
-        h, w = grid.shape
         cpm = grid.cells_per_m
-        iy0 = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)
-        ix0 = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)
-        iy = iy0[:, None] + off[None, :, 0]
-        ix = ix0[:, None] + off[None, :, 1]
-        ok = (iy >= 0) & (iy < h) & (ix >= 0) & (ix < w)
-        # Centre-minus-agent deltas, world frame.
-        dxw = grid.origin[0] + (ix + 0.5) / cpm - pos[:, 0:1]
-        dyw = grid.origin[1] + (iy + 0.5) / cpm - pos[:, 1:2]
-        c = np.cos(heading)[:, None]
-        s = np.sin(heading)[:, None]
-        local = np.stack([c * dxw + s * dyw, -s * dxw + c * dyw], axis=-1)
-        vals = self._local_log(local)
-        vals[:, ~ok] = 0.0
-        flat = np.where(ok, iy * w + ix, -1)
-        return flat, vals[0], vals[1]
+        self.disk_offsets(cpm)
+        oy, ox = self._disk_cache_f[float(cpm)]
+        iy = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)
+        ix = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)
+        centre = np.stack([grid.origin[0] + (ix + 0.5) / cpm, grid.origin[1] + (iy + 0.5) / cpm], axis=1)
+        ls, la = self._offset_log(oy, ox, cpm, heading, centre - pos)
+        return iy, ix, ls, la
 
     def centered_box(self, cells_per_m: float, heading: float) -> NDArray:
         """Log tie maps of an agent standing on a cell centre, on the surrounding square of cells.
 
         Used for the incremental updates of Alg. 1 (virtual agents sit on cell centres and take
-        their community's heading, so a handful of boxes serve every virtual agent). Cached.
+        their community's heading, so a handful of boxes serve every virtual agent). Same
+        arithmetic as :meth:`grid_disk_values` on the same disk offsets (0 elsewhere in the box),
+        so both give identical values. Cached.
 
         Args:
             cells_per_m: the occupancy grid's resolution.
             heading: radians, world frame.
         Returns:
-            (2, B, B) float64, ``[kind, dy + R, dx + R]`` with ``B = 2R + 1``; kind 0 = strong.
+            (3, B, B) float64, ``[kind, dy + R, dx + R]`` with ``B = 2R + 1``; kind 0 = strong,
+            1 = absent, 2 = strong - absent.
         """
         key = (float(cells_per_m), float(heading))
         box = self._box_cache.get(key)
         if box is None:
             m = self.box_radius(cells_per_m)
-            d = np.arange(-m, m + 1) / float(cells_per_m)
-            dxw, dyw = np.meshgrid(d, d)
-            c, s = math.cos(heading), math.sin(heading)
-            local = np.stack([c * dxw + s * dyw, -s * dxw + c * dyw], axis=-1)
-            box = self._local_log(local)
+            off = self.disk_offsets(cells_per_m)
+            oy, ox = self._disk_cache_f[float(cells_per_m)]
+            ls, la = self._offset_log(oy, ox, float(cells_per_m), np.array([heading]), np.zeros((1, 2)))
+            box = np.zeros((3, 2 * m + 1, 2 * m + 1))
+            box[0, off[:, 0] + m, off[:, 1] + m] = ls[0]
+            box[1, off[:, 0] + m, off[:, 1] + m] = la[0]
+            box[2] = box[0] - box[1]
             box.setflags(write=False)
             self._box_cache[key] = box
         return box
 
     def box_radius(self, cells_per_m: float) -> int:
-        """Half-size R, in cells, of :meth:`centered_box`."""
-        return int(math.ceil(self.support_m * cells_per_m))
+        """Half-size R, in cells, of :meth:`centered_box` (covers :meth:`disk_offsets`)."""
+        return int(np.abs(self.disk_offsets(cells_per_m)).max())
 
     @property
     def support_m(self) -> float:
         """Radius beyond which every lookup is exactly 0: ``r_max`` plus one raster diagonal."""
         return self.r_max_m + math.sqrt(2.0) / self.cells_per_m + 1e-9
+
+    @property
+    def extent_m(self) -> float:
+        """Half-side of the raster, metres."""
+        return (self.n + 0.5) / self.cells_per_m
 
 
 def _kind_index(kind: str) -> int:

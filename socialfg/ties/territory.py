@@ -39,7 +39,7 @@ def mahalanobis_sq(x: NDArray, y: NDArray, vel: NDArray, *, alpha: float, beta: 
         x: (..., 2) float64, metres, world frame.
         y: (2,) float64, metres, world frame: the agent.
         vel: (2,) float64, m/s, world frame: the agent's velocity.
-        alpha: s (eigenvalue per m/s of speed, in m²·s/m); paper 0.2.
+        alpha: m·s (m² of eigenvalue per m/s of speed), >= 0; paper 0.2.
         beta: m², > 0; paper 0.1.
     Returns:
         (...) float64, dimensionless (squared Mahalanobis distance).
@@ -50,7 +50,8 @@ def mahalanobis_sq(x: NDArray, y: NDArray, vel: NDArray, *, alpha: float, beta: 
     ya = np.asarray(y, dtype=np.float64)
     va = np.asarray(vel, dtype=np.float64)
     if xa.shape[-1:] != (2,) or ya.shape != (2,) or va.shape != (2,):
-        raise ShapeError(f"mahalanobis_sq: expected x (..., 2), y (2,), vel (2,), found {xa.shape}, {ya.shape}, {va.shape}")
+        raise ShapeError(f"mahalanobis_sq: expected x (..., 2), y (2,), vel (2,), "
+                         f"found {xa.shape}, {ya.shape}, {va.shape}")
     u, inv_along, inv_across = _inverse_axes(va[None], alpha, beta)
     d = xa - ya
     along = d[..., 0] * u[0, 0] + d[..., 1] * u[0, 1]
@@ -88,7 +89,8 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
     m = len(p)
     h, w = grid.shape
     if v.shape != (m, 2) or lab.shape != (m,):
-        raise ShapeError(f"territory: expected pos (M, 2), vel (M, 2), labels (M,), found {p.shape}, {v.shape}, {lab.shape}")
+        raise ShapeError(f"territory: expected pos (M, 2), vel (M, 2), labels (M,), "
+                         f"found {p.shape}, {v.shape}, {lab.shape}")
     if m and (lab.min() < 0 or lab.max() >= k):
         raise ShapeError(f"territory: labels must lie in [0, {k}), found [{lab.min()}, {lab.max()}]")
     if m == 0:
@@ -123,6 +125,8 @@ def community_of(phi: NDArray) -> NDArray:
         phi: (K, H, W) float64, territories.
     Returns:
         (H, W) int64 in [0, K); -1 everywhere when K = 0 (no community, not a failure).
+    Raises:
+        ShapeError: ``phi`` is not 3-D.
     """
     f = np.asarray(phi, dtype=np.float64)
     if f.ndim != 3:

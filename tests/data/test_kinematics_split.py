@@ -1,0 +1,101 @@
+"""Finite differences, resampling and the temporal split: known answers, then real data."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from socialfg.data import finite_difference_velocity, load_eth, load_hermes, resample, split_frame, temporal_split
+from socialfg.errors import InputError, ShapeError
+from socialfg.types import Trajectories
+
+RAW = Path(__file__).resolve().parents[2] / "data/raw"
+
+
+def _table(frame, agent, pos, fps=10.0, vel=None):
+    frame, agent = np.asarray(frame), np.asarray(agent)
+    pos = np.asarray(pos, dtype=float)
+    o = np.lexsort((agent, frame))
+    vel = np.zeros_like(pos) if vel is None else np.asarray(vel, dtype=float)
+    return Trajectories(frame[o], frame[o] / fps, agent[o], pos[o], vel[o], fps, "test")
+
+
+def test_finite_difference_quadratic_uneven_steps_is_exact_inside():
+    t = np.array([0.0, 0.1, 0.3, 0.6, 1.0])
+    pos = np.stack([t**2, 3 * t], axis=1)
+    v = finite_difference_velocity(np.arange(5), t, np.zeros(5, dtype=np.int64), pos)
+    np.testing.assert_allclose(v[1:-1, 0], 2 * t[1:-1])
+    np.testing.assert_allclose(v[:, 1], 3.0)
+    np.testing.assert_allclose(v, np.gradient(pos, t, axis=0))
+
+
+def test_finite_difference_agents_interleaved_and_single():
+    frame = np.array([0, 0, 1, 1, 2, 5])
+    agent = np.array([1, 2, 1, 2, 1, 3])
+    t = frame / 10.0
+    pos = np.array([[0, 0], [0, 0], [1, 0], [0, 2], [2, 0], [7, 7]], dtype=float)
+    v = finite_difference_velocity(frame, t, agent, pos)
+    np.testing.assert_allclose(v, [[10, 0], [0, 20], [10, 0], [0, 20], [10, 0], [0, 0]])
+
+
+def test_finite_difference_errors():
+    with pytest.raises(ShapeError):
+        finite_difference_velocity(np.arange(3), np.zeros(2), np.zeros(3, dtype=np.int64), np.zeros((3, 2)))
+    with pytest.raises(ShapeError, match="strictly increase"):
+        finite_difference_velocity(np.arange(2), np.zeros(2), np.zeros(2, dtype=np.int64), np.zeros((2, 2)))
+
+
+def test_resample_linear_known_answer():
+    tr = _table([0, 4], [1, 1], [[0, 0], [4, 0]], fps=10.0, vel=[[10, 0], [10, 0]])  # 0.4 s apart
+    r = resample(tr, 5.0)
+    np.testing.assert_array_equal(r.frame, [0, 1, 2])
+    np.testing.assert_allclose(r.t, [0.0, 0.2, 0.4])
+    np.testing.assert_allclose(r.pos[:, 0], [0, 2, 4])
+    np.testing.assert_allclose(r.vel[:, 0], 10)
+    assert r.fps == 5.0
+
+
+def test_resample_skips_long_gaps():
+    tr = _table([0, 1, 30, 31], [1] * 4, [[0, 0], [1, 0], [30, 0], [31, 0]], fps=10.0)
+    r = resample(tr, 10.0, max_gap_s=1.0)
+    np.testing.assert_array_equal(r.frame, [0, 1, 30, 31])
+    assert len(resample(tr, 10.0, max_gap_s=5.0)) == 32
+    with pytest.raises(InputError):
+        resample(tr, 0.0)
+
+
+def test_resample_real_identity_and_eth():
+    tr = load_hermes(RAW / "HERMES/Corridor-1D/uo-050-180-180.txt")
+    r = resample(tr, 16.0)  # the file's own clock: the same table
+    np.testing.assert_array_equal(r.frame, tr.frame)
+    np.testing.assert_allclose(r.pos, tr.pos)
+    tr = load_eth(RAW / "ETH/seq_eth/obsmat.txt")
+    r = resample(tr, 2.5)  # ETH frame ids drift in phase (780 + 6k, then 3 and 5 mod 6): +-1 tick per track
+    counts_in, counts_out = np.bincount(tr.agent_id), np.bincount(r.agent_id, minlength=tr.agent_id.max() + 1)
+    assert np.all(np.abs(counts_in - counts_out) <= 1)
+    up = resample(tr, 10.0)
+    assert len(up.agents) == len(tr.agents)
+    assert 3.5 * len(tr) < len(up) < 4.0 * len(tr)
+
+
+def test_temporal_split_known_answer():
+    tr = _table(np.arange(11), np.zeros(11, dtype=np.int64), np.zeros((11, 2)))
+    train, test = temporal_split(tr, 0.7)
+    np.testing.assert_array_equal(train.frame, np.arange(7))
+    np.testing.assert_array_equal(test.frame, np.arange(7, 11))
+    assert split_frame(tr, 0.7) == pytest.approx(7.0)
+    for bad in (0.0, 1.0, 1.5):
+        with pytest.raises(InputError):
+            temporal_split(tr, bad)
+
+
+@pytest.mark.parametrize("path", ["ETH/seq_eth/obsmat.txt", "HERMES/Corridor-1D/uo-180-180-180.txt"],
+                         ids=["eth", "hermes"])
+def test_temporal_split_real_proportions(path):
+    tr = load_eth(RAW / path) if path.startswith("ETH") else load_hermes(RAW / path)
+    train, test = temporal_split(tr, 0.7)
+    assert len(train) + len(test) == len(tr)
+    assert train.frame.max() < test.frame.min()
+    span = tr.frame.max() - tr.frame.min()
+    cut = tr.frame.min() + 0.7 * span
+    assert train.frame.max() < cut <= test.frame.min()
+    assert 0.3 < len(train) / len(tr) < 0.9  # seq_eth: 49 % of rows (busier at the end)

@@ -1,0 +1,91 @@
+"""The CLI end to end on bundled data, and its one-line errors (exit code 2, no traceback)."""
+import json
+import subprocess
+import sys
+
+import pyarrow.parquet as pq
+import pytest
+
+from socialfg.cli import main
+
+HERMES = "data/raw/HERMES/Corridor-1D/uo-050-180-180.txt"
+
+
+def run_cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "socialfg.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+@pytest.mark.parametrize("command", ["demo", "evaluate", "impute", "ties", "occlusion", "bench"])
+def test_every_command_has_help(command, capsys):
+    with pytest.raises(SystemExit) as ei:
+        main([command, "--help"])
+    assert ei.value.code == 0
+    assert "usage: socialfg " + command in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("content,needle", [
+    ("", "empty"),
+    ("1 29 136.8 786.6\n", "line 1"),
+    ("1 29 136.8 786.6 159.4\n1 30 abc 774.7 159.4\n", "line 2"),
+    ("1 29 136.8 786.6 159.4\n1 30 nan 774.7 159.4\n", "line 2"),
+], ids=["empty", "truncated", "garbled", "nan"])
+def test_bad_files_give_one_line_and_exit_2(tmp_path, repo_root, content, needle):
+    bad = tmp_path / "uo-050-180-180.txt"
+    bad.write_text(content)
+    r = run_cli("evaluate", "--data", str(bad), "--format", "hermes", "--out", str(tmp_path / "o"), cwd=repo_root)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln]
+    assert len(lines) == 1 and lines[0].startswith("socialfg: error:"), r.stderr
+    assert "Traceback" not in r.stderr
+    assert needle in lines[0].lower()
+    assert "uo-050-180-180.txt" in lines[0]
+
+
+def test_unknown_format_and_missing_file(tmp_path, repo_root):
+    f = tmp_path / "mystery.bin"
+    f.write_bytes(b"\x00\x01garbage")
+    r = run_cli("ties", "--data", str(f), "--out", str(tmp_path / "o"), cwd=repo_root)
+    assert r.returncode == 2 and "mystery.bin" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("ties", "--data", str(tmp_path / "nope.txt"), "--out", str(tmp_path / "o"), cwd=repo_root)
+    assert r.returncode == 2 and "nope.txt" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_unknown_robot_id(tmp_path, repo_root):
+    r = run_cli("evaluate", "--data", HERMES, "--robot-ids", "99999", "--out", str(tmp_path / "o"), cwd=repo_root)
+    assert r.returncode == 2 and "99999" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_bad_config_key(tmp_path, repo_root):
+    c = tmp_path / "c.toml"
+    c.write_text("[imputation]\nhypothesis = 3\n")
+    r = run_cli("evaluate", "--data", HERMES, "--config", str(c), "--out", str(tmp_path / "o"), cwd=repo_root)
+    assert r.returncode == 2 and "imputation.hypotheses" in r.stderr
+
+
+@pytest.mark.slow
+def test_evaluate_end_to_end(tmp_path, repo_root):
+    out = tmp_path / "eval"
+    r = run_cli("-q", "evaluate", "--data", HERMES, "--robots", "2", "--max-frames", "6", "--hypotheses", "3",
+                "--seed", "1", "--out", str(out), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    for key in ["dataset", "data_path", "format", "seed", "config", "robots", "n_frames", "density_mean",
+                "methods", "occlusion", "timing_ms"]:
+        assert key in s
+    assert set(s["methods"]) == {"vanilla", "ties"}
+    for m in s["methods"].values():
+        assert set(m) >= {"mse", "mse_unseen", "hidden_recall", "hidden_precision", "n_virtual_mean"}
+    assert set(s["occlusion"]) == {"fully_visible", "partially_occluded", "largely_occluded", "fully_occluded"}
+    assert s["seed"] == 1 and len(s["robots"]) == 2 and s["format"] == "hermes"
+    table = pq.read_table(out / "frames.parquet")
+    cols = set(table.column_names)
+    assert {"robot", "frame", "method", "h", "mse"} <= cols
+    n_ties = sum(1 for m in table.column("method").to_pylist() if m == "ties")
+    assert n_ties == 3 * s["n_frames"]
+    assert json.loads((out / "config.json").read_text())["seed"] == 1
+    assert (out / "report.png").stat().st_size > 10_000
+    # A rerun resumes from the cache and gives the same numbers.
+    r2 = run_cli("-q", "evaluate", "--data", HERMES, "--robots", "2", "--max-frames", "6", "--hypotheses", "3",
+                 "--seed", "1", "--out", str(out), cwd=repo_root)
+    assert r2.returncode == 0
+    assert json.loads((out / "summary.json").read_text())["methods"] == s["methods"]

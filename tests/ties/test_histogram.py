@@ -1,0 +1,70 @@
+"""Tie histograms: binning, normalisation, mean-1 maps."""
+import numpy as np
+import pytest
+
+from socialfg.config import TiesConfig
+from socialfg.errors import InputError, ShapeError
+from socialfg.ties import mean_one, polar_edges, tie_model_from_samples
+
+CFG = TiesConfig()
+
+
+def random_ties(n=5000, seed=0):
+    rng = np.random.default_rng(seed)
+    delta = rng.normal(0.0, 1.5, (n, 2)) + [1.0, 0.0]
+    return delta, rng.random(n) < 0.3
+
+
+def test_paper_bins():
+    r, t = polar_edges(cfg=CFG)
+    assert len(r) == 21 and len(t) == 37
+    assert r[-1] == pytest.approx(5.0) and t[0] == pytest.approx(-np.pi) and t[-1] == pytest.approx(np.pi)
+
+
+@pytest.mark.parametrize("smoothing", [0.0, 1.0, 2.5], ids=["raw", "smooth1", "smooth2.5"])
+def test_densities_integrate_to_one(smoothing):
+    delta, strong = random_ties()
+    model = tie_model_from_samples(delta, strong, cfg=TiesConfig(smoothing_bins=smoothing))
+    areas = model.bin_areas()
+    assert model.strong.shape == (20, 36)
+    for kind in ("strong", "absent"):
+        dens = getattr(model, kind)
+        assert (dens >= 0).all()
+        assert np.sum(dens * areas) == pytest.approx(1.0, abs=1e-12)
+        assert np.sum(mean_one(model, kind) * areas) / np.sum(areas) == pytest.approx(1.0, abs=1e-12)
+    assert model.n_strong == strong.sum() and model.n_absent == (~strong).sum()
+    assert model.padding == CFG.padding
+
+
+def test_single_sample_lands_in_its_bin():
+    model = tie_model_from_samples(np.array([[1.1, 0.01]]), np.array([True]), cfg=TiesConfig(smoothing_bins=0))
+    ir, it = np.unravel_index(np.argmax(model.strong), model.strong.shape)
+    assert (ir, it) == (4, 18)  # r in [1.0, 1.25), theta in [0, 10 deg)
+    assert model.strong[ir, it] == pytest.approx(1.0 / model.bin_areas()[ir, it])
+    assert np.count_nonzero(model.strong) == 1
+
+
+def test_empty_class_is_uniform_disk():
+    delta, _ = random_ties(100)
+    model = tie_model_from_samples(delta, np.zeros(100, dtype=bool), cfg=CFG)
+    np.testing.assert_allclose(model.strong, 1.0 / (np.pi * 25.0))
+    np.testing.assert_allclose(mean_one(model, "strong"), 1.0)
+    assert model.n_strong == 0
+    empty = tie_model_from_samples(np.zeros((0, 2)), np.zeros(0, dtype=bool), cfg=CFG)
+    np.testing.assert_allclose(empty.absent, 1.0 / (np.pi * 25.0))
+
+
+def test_samples_beyond_r_max_are_dropped():
+    model = tie_model_from_samples(np.array([[0.5, 0.0], [7.0, 0.0]]), np.array([True, True]),
+                                   cfg=TiesConfig(smoothing_bins=0))
+    assert model.strong[2, 18] * model.bin_areas()[2, 18] == pytest.approx(1.0)
+
+
+def test_errors():
+    model = tie_model_from_samples(*random_ties(50), cfg=CFG)
+    with pytest.raises(InputError):
+        mean_one(model, "weak")
+    with pytest.raises(ShapeError):
+        tie_model_from_samples(np.zeros((3, 2)), np.zeros(2, dtype=bool), cfg=CFG)
+    with pytest.raises(ShapeError):
+        tie_model_from_samples(np.full((1, 2), np.nan), np.ones(1, dtype=bool), cfg=CFG)

@@ -1,0 +1,112 @@
+"""Mahalanobis distance (eq:mahalanobis) and soft-kNN territories, paper §Communities."""
+import time
+
+import numpy as np
+import pytest
+
+from socialfg.config import CommunityConfig
+from socialfg.errors import ShapeError
+from socialfg.ties import build_communities, community_of, mahalanobis_sq, territory
+from socialfg.types import Communities, GridSpec
+
+CFG = CommunityConfig()  # alpha 0.2, beta 0.1, knn_k 3
+
+
+@pytest.mark.parametrize(
+    "x, vel, expected",
+    [
+        ((1.0, 0.0), (1.0, 0.0), 1.0 / 0.3),  # along v: eigenvalue 0.2 * 1 + 0.1
+        ((0.0, 1.0), (1.0, 0.0), 1.0 / 0.1),  # across v: eigenvalue 0.1
+        ((0.0, 1.0), (0.0, 2.0), 1.0 / 0.5),  # along v, speed 2
+        ((1.0, 0.0), (0.0, 0.0), 1.0 / 0.1),  # still: Sigma = beta I
+        ((-1.0, 0.0), (1.0, 0.0), 1.0 / 0.3),  # behind counts as along
+    ],
+    ids=["along", "across", "along-fast", "still", "behind"],
+)
+def test_mahalanobis_known_values(x, vel, expected):
+    d = mahalanobis_sq(np.array(x), np.zeros(2), np.array(vel), alpha=CFG.alpha, beta=CFG.beta)
+    assert d == pytest.approx(expected)
+
+
+def test_mahalanobis_matches_explicit_sigma():
+    rng = np.random.default_rng(0)
+    v = np.array([0.6, -1.1])
+    u = v / np.linalg.norm(v)
+    n = np.array([-u[1], u[0]])
+    sigma = (CFG.alpha * np.linalg.norm(v) + CFG.beta) * np.outer(u, u) + CFG.beta * np.outer(n, n)
+    x, y = rng.normal(size=(4, 5, 2)), np.array([0.3, -0.2])
+    d = x - y
+    expected = np.einsum("...i,ij,...j->...", d, np.linalg.inv(sigma), d)
+    got = mahalanobis_sq(x, y, v, alpha=CFG.alpha, beta=CFG.beta)
+    assert got.shape == (4, 5)
+    np.testing.assert_allclose(got, expected)
+    with pytest.raises(ShapeError):
+        mahalanobis_sq(x, np.zeros(3), v, alpha=CFG.alpha, beta=CFG.beta)
+
+
+def two_groups():
+    pos = np.array([[-3.0, -0.5], [-3.0, 0.0], [-3.0, 0.5], [3.0, -0.5], [3.0, 0.0], [3.0, 0.5]])
+    vel = np.array([[1.0, 0.0]] * 3 + [[-1.0, 0.0]] * 3)
+    return pos, vel, np.array([0, 0, 0, 1, 1, 1])
+
+
+def test_territory_two_groups_left_and_right():
+    pos, vel, labels = two_groups()
+    grid = GridSpec.around(np.zeros(2), half_size_m=4.0, cells_per_m=8.0)
+    phi = territory(pos, vel, labels, 2, grid, cfg=CFG)
+    assert phi.shape == (2, 64, 64)
+    np.testing.assert_allclose(phi.sum(axis=0), 1.0)
+    left = grid.to_index(np.array([[-3.2, 0.1]]))
+    right = grid.to_index(np.array([[2.9, -0.3]]))
+    assert phi[0, left[0][0], left[1][0]] == 1.0 and phi[1, right[0][0], right[1][0]] == 1.0
+    lab = community_of(phi)
+    assert lab.shape == (64, 64) and lab[:, :20].max() == 0 and lab[:, -20:].min() == 1
+
+
+def test_territory_matches_brute_force():
+    rng = np.random.default_rng(3)
+    pos, vel = rng.uniform(-3, 3, (9, 2)), rng.normal(0, 1, (9, 2))
+    vel[0] = 0.0
+    labels = np.array([0, 1, 2, 0, 1, 2, 0, 1, 3])
+    grid = GridSpec(np.array([-3.0, -2.0]), 4.0, (12, 17))
+    phi = territory(pos, vel, labels, 4, grid, cfg=CFG)
+    c = grid.centers()
+    d = np.stack([mahalanobis_sq(c, pos[i], vel[i], alpha=CFG.alpha, beta=CFG.beta) for i in range(9)])
+    nearest = np.argsort(d, axis=0)[:3]
+    expected = np.stack([(labels[nearest] == k).mean(axis=0) for k in range(4)])
+    np.testing.assert_allclose(phi, expected)
+
+
+def test_territory_fewer_agents_than_k_and_empty():
+    grid = GridSpec.around(np.zeros(2), half_size_m=1.0, cells_per_m=4.0)
+    phi = territory(np.array([[0.0, 0.0], [1.0, 0.0]]), np.zeros((2, 2)), np.array([0, 1]), 2, grid, cfg=CFG)
+    np.testing.assert_allclose(phi, 0.5)  # both agents vote everywhere
+    empty = territory(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64), 0, grid, cfg=CFG)
+    assert empty.shape == (0, 8, 8)
+    assert (community_of(empty) == -1).all()
+    with pytest.raises(ShapeError):
+        territory(np.zeros((2, 2)), np.zeros((2, 2)), np.array([0, 2]), 2, grid, cfg=CFG)
+
+
+def test_build_communities():
+    pos, vel, _ = two_groups()
+    strong = np.zeros((6, 6), bool)
+    strong[0, 1] = strong[1, 2] = strong[3, 4] = strong[4, 5] = True
+    grid = GridSpec.around(np.zeros(2), half_size_m=4.0, cells_per_m=8.0)
+    com = build_communities(pos, vel, strong, grid, cfg=CFG)
+    assert isinstance(com, Communities) and com.k == 2
+    np.testing.assert_array_equal(com.labels, [0, 0, 0, 1, 1, 1])
+    np.testing.assert_allclose(com.velocity, [[1.0, 0.0], [-1.0, 0.0]])
+
+
+def test_territory_speed_128_grid_60_agents():
+    rng = np.random.default_rng(0)
+    pos, vel = rng.uniform(-8, 8, (60, 2)), rng.normal(0, 1, (60, 2))
+    labels = rng.integers(0, 6, 60)
+    labels[:6] = np.arange(6)
+    grid = GridSpec.around(np.zeros(2), half_size_m=8.0, cells_per_m=8.0)
+    territory(pos, vel, labels, 6, grid, cfg=CFG)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        territory(pos, vel, labels, 6, grid, cfg=CFG)
+    assert (time.perf_counter() - t0) / 5 < 0.05  # generous bound for slow CI; ~5 ms typical
