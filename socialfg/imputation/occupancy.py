@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Final
 
 import numpy as np
@@ -102,6 +102,8 @@ class OccupancyState:
         a, b: calibration.
         min_separation_m: body exclusion radius, metres.
         active: ``(row0, row1, col0, col1)`` bounding box of ``base > 0`` (q is 0 outside).
+        excl_offsets: (n, 2) int64 ``(dy, dx)`` of the cells within ``min_separation_m`` of a cell
+            centre (the body exclusion of a virtual agent).
 
     Choice: with no detections (K = 0) there is a single pseudo-community (K' = 1) with
     ``L = 0``, ``phi = 1`` and zero velocity, so q is the calibrated prior ``sigma(b)`` in the unseen
@@ -122,6 +124,7 @@ class OccupancyState:
     b: float
     min_separation_m: float
     active: tuple[int, int, int, int] = (0, 0, 0, 0)
+    excl_offsets: NDArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     _scratch: NDArray | None = None
 
     def copy(self) -> "OccupancyState":
@@ -129,7 +132,7 @@ class OccupancyState:
         return OccupancyState(self.grid, self.lookup, self.L.copy(), self.phi, self.phi_half,
                               self.phi_sum_half, self.base.copy(),
                               self.q.copy(), self.velocity, self.heading, self.a, self.b,
-                              self.min_separation_m, self.active)
+                              self.min_separation_m, self.active, self.excl_offsets)
 
     def add_agent(self, iy: int, ix: int, community: int) -> None:
         """Add a virtual agent at the centre of cell ``(iy, ix)`` and update the maps there.
@@ -147,8 +150,10 @@ class OccupancyState:
         bs = box[:, r0 - iy + m:r1 - iy + m, c0 - ix + m:c1 - ix + m]
         self.L[:, r0:r1, c0:c1] += bs[1]
         self.L[community, r0:r1, c0:c1] += bs[2]
-        pos = self.grid.origin + (np.array([ix, iy], dtype=np.float64) + 0.5) / self.grid.cells_per_m
-        self.base.ravel()[exclusion_cells(self.grid, pos[None], self.min_separation_m)] = 0.0
+        ey = iy + self.excl_offsets[:, 0]
+        ex = ix + self.excl_offsets[:, 1]
+        ok = (ey >= 0) & (ey < h) & (ex >= 0) & (ex < w)
+        self.base[ey[ok], ex[ok]] = 0.0
         # q only changes where base > 0: clip the block to the bounding box of that region.
         a0, a1, b0, b1 = self.active
         r0, r1, c0, c1 = max(r0, a0), min(r1, a1), max(c0, b0), min(c1, b1)
@@ -233,8 +238,12 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
     rows = np.flatnonzero(base.any(axis=1))
     cols = np.flatnonzero(base.any(axis=0))
     active = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) if len(rows) else (0, 0, 0, 0)
+    mx = int(math.ceil(cfg.min_separation_m * grid.cells_per_m))
+    ey, ex = np.mgrid[-mx:mx + 1, -mx:mx + 1]
+    near = (ex / grid.cells_per_m) ** 2 + (ey / grid.cells_per_m) ** 2 <= cfg.min_separation_m**2
+    excl = np.stack([ey[near], ex[near]], axis=1).astype(np.int64) if cfg.min_separation_m > 0 else np.zeros((0, 2), np.int64)
     return OccupancyState(grid, lookup, L, phi, phi_half, phi_sum_half, base, q, velocity, heading, a, b,
-                          cfg.min_separation_m, active)
+                          cfg.min_separation_m, active, excl)
 
 
 def _detection_logs(grid: GridSpec, lookup: TieLookup, pos: NDArray, head: NDArray, labels: NDArray,

@@ -53,6 +53,8 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
       proportional to q (cumulative sum over that disk); the local-maximum search (radius
       ``cfg.r_s_m``) may leave the disk;
     * at most ``cfg.max_virtual`` virtual agents per hypothesis;
+    * within a hypothesis q is only kept up to date within ``r_nav + r_s`` of the robot (the
+      only cells the loop reads);
     * q is set to 0 within ``cfg.min_separation_m`` of each new agent (body exclusion), and stays
       0 there for the rest of the hypothesis;
     * hypothesis h uses the h-th child of ``rng.spawn(cfg.hypotheses)``, so results depend only on
@@ -91,6 +93,12 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
 
     nav = disk_cells(grid, robot_pos, cfg.r_nav_m)
     rs_off = _disk_offsets(cfg.r_s_m * grid.cells_per_m)
+    # The loop only reads q within r_nav + r_s of the robot: keep q up to date there only.
+    iy_r, ix_r, _ = grid.to_index(robot_pos[None])
+    reach = int(math.ceil((cfg.r_nav_m + cfg.r_s_m) * grid.cells_per_m)) + 1
+    a0, a1, b0, b1 = state0.active
+    state0.active = (max(a0, int(iy_r[0]) - reach), min(a1, int(iy_r[0]) + reach + 1),
+                     max(b0, int(ix_r[0]) - reach), min(b1, int(ix_r[0]) + reach + 1))
     var = cfg.sensor_sigma_m**2
     hyps: list[Hypothesis] = []
     for hi, g in enumerate(rng.spawn(cfg.hypotheses)):  # Alg. 1, line 18

@@ -7,6 +7,8 @@ from socialfg.ties.histogram import learn_tie_model, mean_one, polar_edges, tie_
 from socialfg.ties.territory import build_communities, community_of, mahalanobis_sq, territory
 from socialfg.ties.tie import social_tie
 
+from socialfg.ties.lookup import TieLookup  # noqa: E402
+
 __all__ = [
     "social_tie",
     "classify_window",

@@ -1,0 +1,100 @@
+"""TieLookup: agent-frame rasters of the mean-one, sensor-prefiltered tie histograms."""
+import numpy as np
+import pytest
+
+from socialfg.errors import InputError
+from socialfg.geometry import to_local
+from socialfg.ties.lookup import LOG_FLOOR, TieLookup, mean_one_density
+from socialfg.types import GridSpec, TieModel
+
+R_EDGES = np.arange(0.0, 5.0001, 0.25)
+T_EDGES = np.linspace(-np.pi, np.pi, 37)
+
+
+def _ahead_model() -> TieModel:
+    """Strong mass in the bins around 1 m straight ahead; absent uniform."""
+    strong = np.zeros((20, 36))
+    strong[3:5, 17:19] = 1.0  # r in [0.75, 1.25), theta in [-10, 10) deg
+    area = TieModel(R_EDGES, T_EDGES, strong.copy(), strong.copy()).bin_areas()
+    strong /= (strong * area).sum()
+    absent = np.full((20, 36), 1.0 / (np.pi * 25.0))
+    return TieModel(R_EDGES, T_EDGES, strong, absent)
+
+
+def test_peak_is_one_metre_ahead_in_the_world_frame():
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    xs, ys = np.meshgrid(np.linspace(0, 4, 81), np.linspace(1, 6, 101))
+    pts = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    vals = lk.log_values("strong", np.array([2.0, 3.0]), np.pi / 2, pts)
+    best = pts[np.argmax(vals)]
+    assert np.hypot(*(best - [2.0, 4.0])) < 0.15
+    assert vals.max() > 3.0  # a concentrated bin is strong positive evidence
+
+
+def test_padding_outside_r_max_is_log_one():
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    far = np.array([[2.0 + 5.3, 3.0], [2.0, 3.0 - 6.0], [30.0, 30.0]])
+    for kind in ("strong", "absent"):
+        np.testing.assert_array_equal(lk.log_values(kind, np.array([2.0, 3.0]), 0.3, far), 0.0)
+
+
+def test_uniform_absent_map_is_no_information():
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    pts = np.array([[0.5, 0.5], [-3.0, 1.0], [2.0, -2.0]])
+    np.testing.assert_allclose(lk.log_values("absent", np.zeros(2), 0.0, pts), 0.0, atol=1e-12)
+
+
+def test_mean_one_before_filtering():
+    m = _ahead_model()
+    area = m.bin_areas()
+    for kind in ("strong", "absent"):
+        d = mean_one_density(m, kind)
+        assert (d * area).sum() / area.sum() == pytest.approx(1.0)
+    # and on the unfiltered raster: area-weighted mean of exp(raster) over the disk ~ 1
+    lk = TieLookup(m, cells_per_m=32, sensor_sigma_m=0.0)
+    c = (np.arange(2 * lk.n + 1) - lk.n) / lk.cells_per_m
+    gx, gy = np.meshgrid(c, c)
+    disk = np.hypot(gx, gy) < 5.0
+    lin = np.exp(lk.raster("strong"))
+    lin = np.where(lin <= LOG_FLOOR * 1.0001, 0.0, lin)  # undo the floor on empty bins
+    assert lin[disk].mean() == pytest.approx(1.0, rel=0.03)
+
+
+def test_empty_bins_are_floored_not_minus_infinity():
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    v = lk.log_values("strong", np.zeros(2), 0.0, np.array([[-2.0, 0.0]]))
+    assert v[0] == pytest.approx(np.log(LOG_FLOOR))
+
+
+def test_grid_disk_values_match_point_lookups():
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    grid = GridSpec.around(np.zeros(2), half_size_m=8, cells_per_m=8)
+    pos = np.array([[0.37, -1.2], [7.9, 3.0], [-9.0, 0.0]])
+    head = np.array([0.4, -2.0, 1.0])
+    iy, ix, ls, la = lk.grid_disk_values(grid, pos, head)
+    off = lk.disk_offsets(grid.cells_per_m)
+    for i in range(len(pos)):
+        cells = np.stack([grid.origin[0] + (ix[i] + off[:, 1] + 0.5) / 8, grid.origin[1] + (iy[i] + off[:, 0] + 0.5) / 8], 1)
+        ref = lk.log_values("strong", pos[i], head[i], cells)
+        # nearest-node lookups: equal except at rounding ties of the two formulas
+        assert np.mean(np.isclose(ls[i], ref, atol=1e-9)) > 0.999
+        r = np.hypot(*to_local(cells, pos[i], head[i]).T)
+        assert np.all(ls[i][r > lk.support_m] == 0.0)
+
+
+def test_centered_box_matches_grid_lookup_on_a_cell_centre():
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    grid = GridSpec.around(np.zeros(2), half_size_m=8, cells_per_m=8)
+    pos = grid.origin + (np.array([[60, 70]]) + 0.5) / 8
+    iy, ix, ls, la = lk.grid_disk_values(grid, pos, np.array([0.7]))
+    box = lk.centered_box(8, 0.7)
+    m = (box.shape[1] - 1) // 2
+    off = lk.disk_offsets(8)
+    np.testing.assert_array_equal(box[0, off[:, 0] + m, off[:, 1] + m], ls[0])
+    np.testing.assert_array_equal(box[1, off[:, 0] + m, off[:, 1] + m], la[0])
+
+
+def test_bad_kind_raises():
+    lk = TieLookup(_ahead_model(), cells_per_m=8, sensor_sigma_m=0.1)
+    with pytest.raises(InputError):
+        lk.log_values("weak", np.zeros(2), 0.0, np.zeros((1, 2)))
