@@ -76,7 +76,7 @@ class CommunityConfig:
 class ImputationConfig:
     eps_s: float = 0.5  # paper: 50 %
     r_s_m: float = 2.0  # paper
-    r_nav_m: float = 5.0  # paper silent; choice: the tie radius r_max
+    r_nav_m: float = 8.0  # paper silent; choice: the LiDAR range (the whole sensed neighbourhood)
     hypotheses: int = 10
     max_virtual: int = 40
     sensor_sigma_m: float = 0.1  # Gaussian sensor model for the pre-filtered maps
@@ -85,7 +85,9 @@ class ImputationConfig:
     calibrate: bool = True
     calibration_robots: int = 6
     calibration_frames: int = 40
-    calibration_label_radius_m: float = 0.3
+    calibration_target: str = "kernel"  # q = expected hidden occupancy (kernel) or P(person in disk)
+    calibration_label_radius_m: float = 0.5  # "disk" target radius (= evaluation.match_radius_m)
+    claim: bool = True  # a virtual agent accounts for the hidden occupancy it explains
 
 
 @dataclass(frozen=True)
@@ -114,6 +116,7 @@ class Config:
 _CHOICES = {
     "sensing.body_model": ("legs", "body"),
     "detection.detector": ("oracle",),
+    "imputation.calibration_target": ("kernel", "disk"),
 }
 _POSITIVE = {
     "sensing.n_rays", "sensing.fov_deg", "sensing.range_max_m", "sensing.leg_radius_m",

@@ -432,16 +432,24 @@ class WalkableMap:
 
 @dataclass(frozen=True, slots=True)
 class Calibration:
-    """Logistic map from the tie score to a probability: q = sigmoid(a * log(score) + b).
+    """Logistic map from the log tie product L to q: q = sigmoid(a * L + b).
 
     Attributes:
-        a, b: logistic slope and intercept. ``a = 1, b = 0`` with score s gives s / (1 + s).
-        label_radius_m: a 'hidden person at x' means one within this radius of the cell centre.
+        a, b: logistic slope and intercept. ``a = 1, b = 0`` with score s = exp(L) gives s / (1 + s).
+        label_radius_m: for ``target == "disk"``: q(x) = P(a hidden person within this radius of x).
+        target: what q estimates (fitted on the training split):
+            ``"kernel"``: the expected hidden-people occupancy at x in the evaluation's kernel units,
+            E[sum_p exp(-|x - p|^2 / (4 sigma^2))] clipped to 1; a virtual agent at x lowers the
+            expected occupancy MSE exactly when this exceeds 1/2 (see docs/choices.md);
+            ``"disk"``: the probability of a hidden person within ``label_radius_m``.
+        kernel_sigma_m: the evaluation kernel sigma for ``target == "kernel"``.
     """
 
     a: float = 1.0
     b: float = 0.0
-    label_radius_m: float = 0.3
+    label_radius_m: float = 0.5
+    target: str = "disk"
+    kernel_sigma_m: float = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -459,7 +467,9 @@ class SocialModel:
             r_edges=self.ties.r_edges, theta_edges=self.ties.theta_edges,
             strong=self.ties.strong, absent=self.ties.absent,
             padding=self.ties.padding, n_strong=self.ties.n_strong, n_absent=self.ties.n_absent,
-            calib=np.array([self.calibration.a, self.calibration.b, self.calibration.label_radius_m]),
+            calib=np.array([self.calibration.a, self.calibration.b, self.calibration.label_radius_m,
+                            self.calibration.kernel_sigma_m]),
+            calib_target=np.array(self.calibration.target),
         )
         if self.walkable is not None:
             w = self.walkable
@@ -475,11 +485,12 @@ class SocialModel:
             with np.load(path) as z:
                 ties = TieModel(z["r_edges"], z["theta_edges"], z["strong"], z["absent"],
                                 float(z["padding"]), int(z["n_strong"]), int(z["n_absent"]))
-                a, b, rad = (float(v) for v in z["calib"])
+                a, b, rad, sig = (float(v) for v in z["calib"])
+                target = str(z["calib_target"])
                 walk = None
                 if "walk_mask" in z:
                     mask = z["walk_mask"].astype(bool)
                     walk = WalkableMap(GridSpec(z["walk_origin"], float(z["walk_cpm"]), mask.shape), mask)
         except (OSError, KeyError, ValueError) as exc:
             raise DataFormatError(f"{path}: not a socialfg model file ({exc})") from exc
-        return SocialModel(ties, Calibration(a, b, rad), walk)
+        return SocialModel(ties, Calibration(a, b, rad, target, sig), walk)

@@ -116,10 +116,15 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     """Tie histograms, walkable prior and calibration from the training split only."""
     ties = learn_tie_model(train, cfg=cfg.ties)
     walk = walkable_map(train.pos) if cfg.imputation.use_walkable else None
-    calib = Calibration(label_radius_m=cfg.imputation.calibration_label_radius_m)
+    calib = _default_calibration(cfg)
     if cfg.imputation.calibrate:
         calib = _fit_calibration(train, scene, ties, walk, cfg=cfg, rng=rng, progress=progress)
     return SocialModel(ties, calib, walk)
+
+
+def _default_calibration(cfg: Config) -> Calibration:
+    return Calibration(label_radius_m=cfg.imputation.calibration_label_radius_m,
+                       target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
 
 
 def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibration:
@@ -128,7 +133,7 @@ def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibra
     elig = eligible_robots(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
     radius = cfg.imputation.calibration_label_radius_m
     if len(elig) == 0:
-        return Calibration(label_radius_m=radius)
+        return _default_calibration(cfg)
     robots = r_pick.choice(elig, size=min(cfg.imputation.calibration_robots, len(elig)), replace=False)
     lookup = TieLookup(ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
     feats, labels = [], []
@@ -145,13 +150,16 @@ def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibra
             wmask = walkable_on_grid(walk, obs.blind.grid) if walk is not None else None
             f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
                                          robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,
-                                         label_radius_m=radius, rng=r_sub)
+                                         label_radius_m=radius, rng=r_sub,
+                                         target=cfg.imputation.calibration_target,
+                                         kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
             feats.append(f)
             labels.append(lab)
             advance(1)
     if not feats:
-        return Calibration(label_radius_m=radius)
-    return fit_calibration(np.concatenate(feats), np.concatenate(labels), label_radius_m=radius)
+        return _default_calibration(cfg)
+    return fit_calibration(np.concatenate(feats), np.concatenate(labels), label_radius_m=radius,
+                           target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
 
 
 def _config_hash(cfg: Config, extra: dict[str, Any]) -> str:
@@ -359,6 +367,7 @@ def evaluate(
         "timing_ms": {k: float(np.median(v)) for k, v in timing.items()},
         "model": {"n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent,
                   "calibration": {"a": model.calibration.a, "b": model.calibration.b,
+                                  "target": model.calibration.target,
                                   "label_radius_m": model.calibration.label_radius_m}},
         "per_robot": per_robot,
     }

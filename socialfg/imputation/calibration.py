@@ -1,9 +1,17 @@
 r"""Calibration of the tie score into a probability, beyond the paper (see ``occupancy.py``).
 
 The paper's :math:`p(o \mid v=0, c_k, Z)` is only "proportional to" the product of tie maps. We
-fit :math:`p = \sigma(a f + b)` with :math:`f = L_{k^*}(x)`, the log tie product of the most likely
+fit :math:`q = \sigma(a f + b)` with :math:`f = L_{k^*}(x)`, the log tie product of the most likely
 community :math:`k^* = \arg\max_k \phi_k(x)`, on unseen cells of the *training* split, where the
-hidden people are known.
+hidden people are known. Two targets (``Calibration.target``):
+
+* ``"kernel"`` (default): :math:`y(x) = \min(1, \sum_{p\,hidden} e^{-|x-p|^2 / 2\sigma^2})`, the
+  ground-truth occupancy map of the *hidden* people (the evaluation's pi restricted to them,
+  sigma = 0.5 m). So q(x) estimates E[pi_hidden(x)], in the same units as the evaluated map. Adding
+  a virtual agent at x raises the estimate there by 1 (clipped), which lowers the expected squared
+  error at x iff the occupancy not yet explained exceeds 1/2: ``eps_s = 0.5`` is that break-even.
+* ``"disk"``: the probability of a hidden person within ``label_radius_m`` (a hit of the recall
+  metric), fitted with 0/1 labels.
 """
 from __future__ import annotations
 
@@ -29,6 +37,7 @@ UNSEEN_MIN: Final = 1.0 - 1e-9  # a cell counts as unseen when p_unseen >= this
 
 
 def fit_calibration(features: NDArray, labels: NDArray, *, label_radius_m: float,
+                    target: str = "disk", kernel_sigma_m: float = 0.5,
                     max_iter: int = 100, tol: float = 1e-10) -> Calibration:
     r"""Logistic regression :math:`p = \sigma(a f + b)` by damped Newton (IRLS) with a tiny ridge.
 
@@ -44,7 +53,8 @@ def fit_calibration(features: NDArray, labels: NDArray, *, label_radius_m: float
 
     Args:
         features: (n,) float64 log tie products.
-        labels: (n,) bool, a hidden person within ``label_radius_m`` of the cell.
+        labels: (n,) bool or float in [0, 1] (soft labels of the ``"kernel"`` target).
+        target, kernel_sigma_m: stored in the result (what the labels mean).
         label_radius_m: metres, stored in the result.
         max_iter, tol: Newton iterations and convergence tolerance on the step.
     Returns:
@@ -54,23 +64,26 @@ def fit_calibration(features: NDArray, labels: NDArray, *, label_radius_m: float
         ConvergenceError: Newton did not converge in ``max_iter`` iterations.
     """
     f = np.asarray(features, dtype=np.float64).reshape(-1)
-    y = np.asarray(labels, dtype=bool).reshape(-1)
+    y = np.clip(np.asarray(labels, dtype=np.float64).reshape(-1), 0.0, 1.0)
     if len(f) != len(y):
         raise ShapeError(f"fit_calibration: {len(f)} features but {len(y)} labels")
     if not np.all(np.isfinite(f)):
         raise ShapeError("fit_calibration: features contain NaN or inf")
     n = len(f)
+    def make(a_: float, b_: float) -> Calibration:
+        return Calibration(a_, b_, label_radius_m, target, kernel_sigma_m)
+
     if n == 0:
-        return Calibration(1.0, 0.0, label_radius_m)
-    n_pos = int(y.sum())
+        return make(1.0, 0.0)
+    n_pos = float(y.sum())
     mu, sd = float(f.mean()), float(f.std())
-    if n_pos in (0, n) or sd < 1e-12:
+    if y.max() - y.min() < 1e-12 or sd < 1e-12:
         r = (n_pos + 1) / (n + 2)
         b = math.log(r / (1 - r))
-        logger.info("fit_calibration: degenerate data (%d of %d positive); a = 1, b = %.3f", n_pos, n, b)
-        return Calibration(1.0, b - mu, label_radius_m)
+        logger.info("fit_calibration: degenerate data (%.1f of %d positive); a = 1, b = %.3f", n_pos, n, b)
+        return make(1.0, b - mu)
     x = np.stack([(f - mu) / sd, np.ones(n)], axis=1)
-    yf = y.astype(np.float64)
+    yf = y
     w = np.zeros(2)
 
     def objective(w_: NDArray) -> float:
@@ -98,14 +111,15 @@ def fit_calibration(features: NDArray, labels: NDArray, *, label_radius_m: float
         raise ConvergenceError(f"fit_calibration: Newton did not converge in {max_iter} iterations")
     a = w[0] / sd
     b = w[1] - a * mu
-    return Calibration(float(a), float(b), label_radius_m)
+    return make(float(a), float(b))
 
 
 def calibration_samples(detections: Detections, communities: Communities, blind: BlindSpotGrid,
                         lookup: TieLookup, hidden_pos: NDArray, *, robot_pos: NDArray,
                         cfg: ImputationConfig, walkable: NDArray | None = None,
                         label_radius_m: float, rng: np.random.Generator | None = None,
-                        max_samples: int = 2000) -> tuple[NDArray, NDArray]:
+                        max_samples: int = 2000, target: str = "disk",
+                        kernel_sigma_m: float = 0.5) -> tuple[NDArray, NDArray]:
     r"""Training pairs (feature, label) for :func:`fit_calibration` from one training frame.
 
     Cells: unseen (``p_unseen >= 1 - 1e-9``), walkable, farther than ``cfg.min_separation_m`` from
@@ -121,7 +135,8 @@ def calibration_samples(detections: Detections, communities: Communities, blind:
         rng: used to subsample when more than ``max_samples`` cells qualify (None: first cells).
         max_samples: at most this many cells.
     Returns:
-        features (n,) float64 and labels (n,) bool.
+        features (n,) float64 and labels (n,): bool for ``"disk"``, float in [0, 1] for ``"kernel"``
+        (the clipped kernel sum of the hidden people, see the module docstring).
     """
     st = build_state(detections, communities, blind, lookup, Calibration(), cfg=cfg, walkable=walkable)
     grid = blind.grid
@@ -140,9 +155,9 @@ def calibration_samples(detections: Detections, communities: Communities, blind:
     iy, ix = np.divmod(cells, w)
     cx = grid.origin[0] + (ix + 0.5) / grid.cells_per_m
     cy = grid.origin[1] + (iy + 0.5) / grid.cells_per_m
-    if len(hp):
-        d2 = (cx[:, None] - hp[None, :, 0]) ** 2 + (cy[:, None] - hp[None, :, 1]) ** 2
-        lab = np.any(d2 <= label_radius_m**2, axis=1)
-    else:
-        lab = np.zeros(len(cells), dtype=bool)
-    return feat, lab
+    if not len(hp):
+        return feat, (np.zeros(len(cells)) if target == "kernel" else np.zeros(len(cells), dtype=bool))
+    d2 = (cx[:, None] - hp[None, :, 0]) ** 2 + (cy[:, None] - hp[None, :, 1]) ** 2
+    if target == "kernel":
+        return feat, np.minimum(1.0, np.exp(-d2 / (2 * kernel_sigma_m**2)).sum(axis=1))
+    return feat, np.any(d2 <= label_radius_m**2, axis=1)

@@ -125,6 +125,10 @@ class OccupancyState:
     min_separation_m: float
     active: tuple[int, int, int, int] = (0, 0, 0, 0)
     excl_offsets: NDArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    claim_offsets: NDArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    claim_overlap: NDArray = field(default_factory=lambda: np.zeros(0))
+    claim_subtract: bool = False
+    claimed: NDArray | None = None
     _scratch: NDArray | None = None
 
     def copy(self) -> "OccupancyState":
@@ -132,15 +136,29 @@ class OccupancyState:
         return OccupancyState(self.grid, self.lookup, self.L.copy(), self.phi, self.phi_half,
                               self.phi_sum_half, self.base.copy(),
                               self.q.copy(), self.velocity, self.heading, self.a, self.b,
-                              self.min_separation_m, self.active, self.excl_offsets)
+                              self.min_separation_m, self.active, self.excl_offsets,
+                              self.claim_offsets, self.claim_overlap, self.claim_subtract,
+                              None if self.claimed is None else self.claimed.copy())
 
-    def add_agent(self, iy: int, ix: int, community: int) -> None:
+    def add_agent(self, iy: int, ix: int, community: int, claim: float = 0.0) -> None:
         """Add a virtual agent at the centre of cell ``(iy, ix)`` and update the maps there.
 
         Alg. 1, line 24 ("update q for all x (lines 6-17)"), done incrementally: the agent's log
         tie map (strong for its community, absent for the others) is added to each ``L_k`` on the
         square of cells it reaches, and q is recomputed on that square only. Cells within
         ``min_separation_m`` of it get ``base = q = 0`` (body exclusion).
+
+        Choice (beyond the paper), the claim of a virtual agent on what it explains. Without it the
+        loop keeps stacking agents on one hidden person wherever q stays above eps_s; ``claim = 0``
+        gives the paper's update alone.
+
+        * ``"kernel"`` target (q = E[occupancy map of the hidden people]): the virtual agents' own
+          occupancy :math:`\min(1, \sum_v e^{-d_v^2/2\sigma^2})` (``claimed`` holds the sum) is
+          subtracted from q, so q is the occupancy not yet explained and the next agent is placed only
+          where it still lowers the expected squared error (see ``calibration.py``).
+        * ``"disk"`` target (q = P(hidden person within r)): a virtual agent placed where q =
+          ``claim`` accounts for that person with probability ``claim``, so nearby q becomes
+          ``q(x) (1 - claim * o(d))`` with ``o(d)`` the overlap fraction of two radius-r disks.
         """
         h, w = self.grid.shape
         box = self.lookup.centered_box(self.grid.cells_per_m, float(self.heading[community]))
@@ -154,6 +172,16 @@ class OccupancyState:
         ex = ix + self.excl_offsets[:, 1]
         ok = (ey >= 0) & (ey < h) & (ex >= 0) & (ex < w)
         self.base[ey[ok], ex[ok]] = 0.0
+        if claim > 0 and len(self.claim_offsets):
+            cy = iy + self.claim_offsets[:, 0]
+            cx = ix + self.claim_offsets[:, 1]
+            ok = (cy >= 0) & (cy < h) & (cx >= 0) & (cx < w)
+            if self.claim_subtract:
+                if self.claimed is None:
+                    self.claimed = np.zeros((h, w))
+                self.claimed[cy[ok], cx[ok]] += self.claim_overlap[ok]
+            else:
+                self.base[cy[ok], cx[ok]] *= 1.0 - min(claim, 1.0) * self.claim_overlap[ok]
         # q only changes where base > 0: clip the block to the bounding box of that region.
         a0, a1, b0, b1 = self.active
         r0, r1, c0, c1 = max(r0, a0), min(r1, a1), max(c0, b0), min(c1, b1)
@@ -165,6 +193,10 @@ class OccupancyState:
         _q(self.L[:, r0:r1, c0:c1], self.phi_half[:, r0:r1, c0:c1], self.phi_sum_half[r0:r1, c0:c1],
            self.base[r0:r1, c0:c1], 0.5 * self.a, 0.5 * self.b, out=self.q[r0:r1, c0:c1],
            scratch=self._scratch[:, :r1 - r0, :c1 - c0])
+        if self.claimed is not None:
+            blk = self.q[r0:r1, c0:c1]
+            blk -= np.minimum(self.claimed[r0:r1, c0:c1], 1.0)
+            np.maximum(blk, 0.0, out=blk)
 
 
 def _q(L: NDArray, phi_half: NDArray, phi_sum_half: NDArray, base: NDArray, a_half: float,
@@ -242,8 +274,41 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
     ey, ex = np.mgrid[-mx:mx + 1, -mx:mx + 1]
     near = (ex / grid.cells_per_m) ** 2 + (ey / grid.cells_per_m) ** 2 <= cfg.min_separation_m**2
     excl = np.stack([ey[near], ex[near]], axis=1).astype(np.int64) if cfg.min_separation_m > 0 else np.zeros((0, 2), np.int64)
+    subtract = calibration.target == "kernel"
+    if subtract:
+        claim_off, claim_ov = _gaussian_claim_kernel(grid.cells_per_m, calibration.kernel_sigma_m)
+    else:
+        claim_off, claim_ov = _claim_kernel(grid.cells_per_m, calibration.label_radius_m)
     return OccupancyState(grid, lookup, L, phi, phi_half, phi_sum_half, base, q, velocity, heading, a, b,
-                          cfg.min_separation_m, active, excl)
+                          cfg.min_separation_m, active, excl, claim_off, claim_ov, subtract)
+
+
+def _gaussian_claim_kernel(cells_per_m: float, sigma_m: float) -> tuple[NDArray, NDArray]:
+    """Cell offsets (n, 2) and the evaluation kernel exp(-d^2 / 2 sigma^2) (n,), down to 1e-2."""
+    reach = sigma_m * math.sqrt(2 * math.log(100.0))
+    m = int(math.ceil(reach * cells_per_m))
+    dy, dx = np.mgrid[-m:m + 1, -m:m + 1]
+    d2 = (dy**2 + dx**2) / cells_per_m**2
+    keep = d2 <= reach**2
+    return np.stack([dy[keep], dx[keep]], axis=1).astype(np.int64), np.exp(-d2[keep] / (2 * sigma_m**2))
+
+
+def disk_overlap_fraction(d: NDArray, r: float) -> NDArray:
+    """Area of the intersection of two radius-``r`` disks whose centres are ``d`` apart, over pi r^2."""
+    d = np.minimum(np.asarray(d, dtype=np.float64), 2 * r)
+    inter = 2 * r**2 * np.arccos(d / (2 * r)) - 0.5 * d * np.sqrt(np.maximum(4 * r**2 - d**2, 0.0))
+    return inter / (np.pi * r**2)
+
+
+def _claim_kernel(cells_per_m: float, radius_m: float) -> tuple[NDArray, NDArray]:
+    """Cell offsets (n, 2) within 2r and their disk-overlap fractions (n,) (see ``add_agent``)."""
+    if radius_m <= 0:
+        return np.zeros((0, 2), np.int64), np.zeros(0)
+    m = int(math.ceil(2 * radius_m * cells_per_m))
+    dy, dx = np.mgrid[-m:m + 1, -m:m + 1]
+    d = np.hypot(dy, dx) / cells_per_m
+    keep = d < 2 * radius_m
+    return np.stack([dy[keep], dx[keep]], axis=1).astype(np.int64), disk_overlap_fraction(d[keep], radius_m)
 
 
 def _detection_logs(grid: GridSpec, lookup: TieLookup, pos: NDArray, head: NDArray, labels: NDArray,

@@ -125,7 +125,7 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
             k = int(np.argmax(st.phi[:, iy, ix]))
             chosen.append((iy, ix, k))
             # Alg. 1, line 24: update q (lines 6-17), incrementally around x_s.
-            st.add_agent(iy, ix, k)
+            st.add_agent(iy, ix, k, claim=float(qf[best]) if cfg.claim else 0.0)
         v = len(chosen)
         idx = np.array(chosen, dtype=np.int64).reshape(v, 3)
         pos = grid.origin + (idx[:, [1, 0]] + 0.5) / grid.cells_per_m

@@ -52,7 +52,8 @@ def test_calibration_samples_labels_and_region():
     pu = (c[..., 1] > 1.0).astype(float)  # unseen: the band y > 1
     blind = BlindSpotGrid(grid, pu, pu == 0)
     hidden = np.array([[0.0, 3.0]])
-    f, y = calibration_samples(det, com, blind, lk, hidden, robot_pos=np.zeros(2), cfg=ImputationConfig(),
+    f, y = calibration_samples(det, com, blind, lk, hidden, robot_pos=np.zeros(2),
+                               cfg=ImputationConfig(r_nav_m=5.0),
                                label_radius_m=0.3, rng=np.random.default_rng(0), max_samples=100000)
     n_cells = np.sum((pu == 1) & (np.hypot(c[..., 0], c[..., 1]) <= 5.0))
     assert len(f) == len(y) == n_cells
@@ -61,3 +62,26 @@ def test_calibration_samples_labels_and_region():
     f2, _ = calibration_samples(det, com, blind, lk, hidden, robot_pos=np.zeros(2), cfg=ImputationConfig(),
                                 label_radius_m=0.3, rng=np.random.default_rng(0), max_samples=50)
     assert len(f2) == 50
+
+
+def test_kernel_target_labels_are_the_hidden_occupancy_map():
+    """target="kernel": each label is min(1, sum_p exp(-d^2 / 2 sigma^2)) over the hidden people."""
+    grid = GridSpec.around(np.zeros(2), half_size_m=8, cells_per_m=8)
+    r_edges, t_edges = np.linspace(0, 5, 21), np.linspace(-np.pi, np.pi, 37)
+    u = np.full((20, 36), 1 / (np.pi * 25))
+    lk = TieLookup(TieModel(r_edges, t_edges, u, u), cells_per_m=16, sensor_sigma_m=0.1)
+    det = Detections(0.0, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0), np.zeros(0, np.int64))
+    com = Communities(np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, *grid.shape)), grid)
+    pu = np.ones(grid.shape)
+    blind = BlindSpotGrid(grid, pu, pu == 0)
+    hidden = np.array([[1.0625, 1.0625]])  # a cell centre
+    f, y = calibration_samples(det, com, blind, lk, hidden, robot_pos=np.zeros(2), cfg=ImputationConfig(r_nav_m=3.0),
+                               label_radius_m=0.5, max_samples=100000, target="kernel", kernel_sigma_m=0.5)
+    assert y.max() == pytest.approx(1.0)
+    # the count of cells with label >= exp(-1/2) equals the cells within one sigma of the person
+    c = grid.centers()
+    d = np.hypot(c[..., 0] - 1.0625, c[..., 1] - 1.0625)
+    in_nav = np.hypot(c[..., 0], c[..., 1]) <= 3.0
+    assert np.sum(y >= np.exp(-0.5) - 1e-12) == np.sum((d <= 0.5 + 1e-12) & in_nav)
+    cal = fit_calibration(f, y, label_radius_m=0.5, target="kernel", kernel_sigma_m=0.5)
+    assert cal.target == "kernel" and cal.kernel_sigma_m == 0.5

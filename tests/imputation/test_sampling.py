@@ -69,10 +69,32 @@ def test_corridor_hidden_person_is_imputed_in_every_hypothesis():
     assert q0.q[GRID.to_index(hidden)[0][0], GRID.to_index(hidden)[1][0]] > 0.5
 
 
+def test_claim_places_one_agent_per_hidden_person():
+    """With the kernel target, a virtual agent explains the occupancy it adds: no stacking."""
+    hidden = np.array([0.0, 0.0])
+    det, com, blind, lk = _corridor(hidden)
+    cal = Calibration(target="kernel", kernel_sigma_m=0.5)
+    counts, spacing = {}, {}
+    for claim in (True, False):
+        cfg = ImputationConfig(hypotheses=5, claim=claim)
+        _, hyps = impute(det, com, blind, lk, cal, robot_pos=np.array([0.0, -3.0]), cfg=cfg,
+                         rng=np.random.default_rng(3))
+        counts[claim] = [int(np.sum(np.hypot(*(h.pos - hidden).T) < 1.0)) for h in hyps]
+        spacing[claim] = min(np.min(np.linalg.norm(h.pos[:, None] - h.pos[None], axis=-1)
+                                    + 99 * np.eye(len(h))) for h in hyps)
+        for h in hyps:
+            assert np.any(np.hypot(*(h.pos - hidden).T) < 0.5)
+    # q <= 1, so an agent is only added where 1 - exp(-d^2 / 2 sigma^2) > eps_s = 0.5 for every
+    # earlier agent at distance d: d > sigma sqrt(2 ln 2) = 0.589 m (known answer).
+    assert spacing[True] > 0.5 * np.sqrt(2 * np.log(2)) - 0.02
+    assert spacing[False] < 0.5  # the paper's update alone stacks agents at the body exclusion
+    assert all(a < b for a, b in zip(counts[True], counts[False]))
+
+
 def test_hypotheses_replay_to_a_full_recompute():
     """The state after a hypothesis equals the maps of the detections plus its virtual agents."""
     det, com, blind, lk = _corridor()
-    cfg = ImputationConfig(hypotheses=2, eps_s=0.05)
+    cfg = ImputationConfig(hypotheses=2, eps_s=0.05, claim=False)  # the paper's update alone
     _, hyps = impute(det, com, blind, lk, Calibration(1.0, 2.0), robot_pos=np.zeros(2), cfg=cfg,
                      rng=np.random.default_rng(1))
     for h in hyps:
