@@ -141,7 +141,7 @@ class OccupancyState:
                               None if self.claimed is None else self.claimed.copy())
 
     def add_agent(self, iy: int, ix: int, community: int, claim: float = 0.0) -> None:
-        """Add a virtual agent at the centre of cell ``(iy, ix)`` and update the maps there.
+        r"""Add a virtual agent at the centre of cell ``(iy, ix)`` and update the maps there.
 
         Alg. 1, line 24 ("update q for all x (lines 6-17)"), done incrementally: the agent's log
         tie map (strong for its community, absent for the others) is added to each ``L_k`` on the

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
-from socialfg.imputation.occupancy import build_state
+from socialfg.imputation.occupancy import build_state, disk_overlap_fraction
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import (BlindSpotGrid, Calibration, Communities, Detections, GridSpec, Hypothesis,
                             OccupancyGrid)
@@ -39,6 +39,51 @@ def _disk_offsets(radius_cells: float) -> NDArray:
     dy, dx = np.mgrid[-m:m + 1, -m:m + 1]
     keep = dy**2 + dx**2 <= radius_cells**2
     return np.stack([dy[keep], dx[keep]], axis=1).astype(np.int64)
+
+
+class _UpdateTables:
+    """Per-offset tables of a virtual agent's update, padded so that any column offset is valid.
+
+    Rows cover dy in [-m, m] (m = the tie box radius), columns dx in [-W, W] (W = grid width), so
+    an agent's effect on a slice of active cells is one ``take`` per table. Values outside the
+    agent's tie disk / exclusion / claim radius are 0 (False), as in ``OccupancyState.add_agent``.
+    """
+
+    def __init__(self, state, lookup: TieLookup, calibration: Calibration, cfg: ImputationConfig,
+                 *, width: int) -> None:
+        cpm = state.grid.cells_per_m
+        self.lookup, self.state, self.cpm = lookup, state, cpm
+        self.m = lookup.box_radius(cpm)
+        self.width = max(width, self.m)  # every column offset of the grid, and the whole box
+        self.bw = 2 * width + 1
+        dy, dx = np.mgrid[-self.m:self.m + 1, -width:width + 1]
+        d2 = (dy * dy + dx * dx).astype(np.float64)
+        self.exclusion = (d2 <= (cfg.min_separation_m * cpm) ** 2).ravel()
+        self.subtract = False
+        self.claim = None
+        if cfg.claim and len(state.claim_offsets):
+            reach2 = float(np.max(np.sum(state.claim_offsets**2, axis=1)))
+            near = d2 <= reach2
+            if state.claim_subtract:
+                sig2 = (calibration.kernel_sigma_m * cpm) ** 2
+                self.claim = np.where(near, np.exp(-d2 / (2 * sig2)), 0.0).ravel()
+                self.subtract = True
+            else:
+                r = calibration.label_radius_m
+                self.claim = np.where(near, disk_overlap_fraction(np.sqrt(d2) / cpm, r), 0.0).ravel()
+        self._boxes: dict[int, tuple[NDArray, NDArray]] = {}
+
+    def box(self, community: int) -> tuple[NDArray, NDArray]:
+        """Flat padded (absent, strong - absent) log tie maps of a virtual agent of ``community``."""
+        out = self._boxes.get(community)
+        if out is None:
+            box = self.lookup.centered_box(self.cpm, float(self.state.heading[community]))
+            m, wd = self.m, self.width
+            pad = np.zeros((2, 2 * m + 1, self.bw))
+            pad[:, :, wd - m:wd + m + 1] = box[1:3]
+            out = (pad[0].ravel(), pad[1].ravel())
+            self._boxes[community] = out
+        return out
 
 
 def impute(detections: Detections, communities: Communities, blind: BlindSpotGrid, lookup: TieLookup,
@@ -91,46 +136,87 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     state0 = build_state(detections, communities, blind, lookup, calibration, cfg=cfg, walkable=walkable)
     q0 = OccupancyGrid(grid, state0.q.copy())
 
-    nav = disk_cells(grid, robot_pos, cfg.r_nav_m)
-    rs_off = _disk_offsets(cfg.r_s_m * grid.cells_per_m)
-    # The loop only reads q within r_nav + r_s of the robot: keep q up to date there only.
-    iy_r, ix_r, _ = grid.to_index(robot_pos[None])
-    reach = int(math.ceil((cfg.r_nav_m + cfg.r_s_m) * grid.cells_per_m)) + 1
-    a0, a1, b0, b1 = state0.active
-    state0.active = (max(a0, int(iy_r[0]) - reach), min(a1, int(iy_r[0]) + reach + 1),
-                     max(b0, int(ix_r[0]) - reach), min(b1, int(ix_r[0]) + reach + 1))
+    # The loop only reads q within r_nav + r_s of the robot, and q = 0 wherever base = 0: keep the
+    # maps of those "active" cells only, as flat arrays (same arithmetic as OccupancyState.add_agent).
+    reach_m = cfg.r_nav_m + cfg.r_s_m
+    act = disk_cells(grid, robot_pos, reach_m)
+    act = act[state0.base.ravel()[act] > 0]
+    logger.debug("impute: %d active cells", len(act))
+    ay, ax = np.divmod(act, w)
+    cpm = grid.cells_per_m
+    c = np.asarray(robot_pos)
+    in_nav = ((ax + 0.5) / cpm + grid.origin[0] - c[0]) ** 2 + ((ay + 0.5) / cpm + grid.origin[1] - c[1]) ** 2 \
+        <= cfg.r_nav_m**2
+    kk = state0.L.shape[0]
+    # phi is a soft kNN vote: few communities have phi > 0 at a cell. Keep only those T (exact).
+    phi_act = state0.phi.reshape(kk, -1)[:, act]
+    n_t = max(1, int((phi_act > 0).sum(axis=0).max())) if len(act) else 1
+    top = np.argsort(-phi_act, axis=0, kind="stable")[:n_t]  # (T, n_a) community ids
+    cols = np.arange(len(act))[None, :]
+    L0 = state0.L.reshape(kk, -1)[:, act][top, cols]  # (T, n_a)
+    phi_half = 0.5 * phi_act[top, cols]
+    phi_sum_half = state0.phi_sum_half.ravel()[act]
+    base0 = state0.base.ravel()[act]
+    q_act0 = state0.q.ravel()[act]
+    tables = _UpdateTables(state0, lookup, calibration, cfg, width=w)
+    ayx = ay * tables.bw + ax  # row-major index into the padded tables, up to a per-agent constant
+    r_s2 = (cfg.r_s_m * cpm) ** 2
+    a_half, b_half = 0.5 * calibration.a, 0.5 * calibration.b
     var = cfg.sensor_sigma_m**2
     hyps: list[Hypothesis] = []
     for hi, g in enumerate(rng.spawn(cfg.hypotheses)):  # Alg. 1, line 18
-        st = state0.copy()  # Alg. 1, line 19: Z^{+(h)} <- Z
-        qf = st.q.ravel()
+        # Alg. 1, line 19: Z^{+(h)} <- Z (a fresh copy of the detections' maps).
+        L = L0.copy()
+        base = base0.copy()
+        q = q_act0.copy()
+        claimed = np.zeros(len(act)) if tables.subtract else None
         chosen: list[tuple[int, int, int]] = []
         err = 0.0
-        while len(chosen) < cfg.max_virtual and len(nav):
-            qn = qf[nav]
+        while len(chosen) < cfg.max_virtual and len(act):
+            qn = np.where(in_nav, q, 0.0)
             if not qn.max() > cfg.eps_s:  # Alg. 1, line 20
                 break
             # Alg. 1, line 21: draw x ~ q on the r_nav disk, then the local maximum of q within r_s.
             cs = np.cumsum(qn)
-            j = min(int(np.searchsorted(cs, g.random() * cs[-1], side="right")), len(nav) - 1)
-            iy, ix = divmod(int(nav[j]), w)
-            ry = iy + rs_off[:, 0]
-            rx = ix + rs_off[:, 1]
-            ok = (ry >= 0) & (ry < h) & (rx >= 0) & (rx < w)
-            cand = ry[ok] * w + rx[ok]
-            best = int(cand[np.argmax(qf[cand])])
-            iy, ix = divmod(best, w)
-            err -= math.log(max(qf[best], 1e-300))
+            j = min(int(np.searchsorted(cs, g.random() * cs[-1], side="right")), len(act) - 1)
+            d2 = (ay - ay[j]) ** 2 + (ax - ax[j]) ** 2
+            near = np.flatnonzero(d2 <= r_s2)
+            j = int(near[np.argmax(q[near])])
+            iy, ix = int(ay[j]), int(ax[j])
+            err -= math.log(max(q[j], 1e-300))
             # Alg. 1, lines 22-23: add x_s to Z^{+(h)}, community argmax_k phi_k(x_s).
-            k = int(np.argmax(st.phi[:, iy, ix]))
+            k = int(np.argmax(state0.phi[:, iy, ix]))
             chosen.append((iy, ix, k))
-            # Alg. 1, line 24: update q (lines 6-17), incrementally around x_s.
-            st.add_agent(iy, ix, k, claim=float(qf[best]) if cfg.claim else 0.0)
+            # Alg. 1, line 24: update q (lines 6-17), only on the active cells the agent reaches.
+            # Active cells are sorted by row, so rows iy-m..iy+m are one contiguous slice (views,
+            # no fancy indexing); the padded tables are zero outside the agent's box.
+            m = tables.m
+            sl = slice(int(np.searchsorted(ay, iy - m)), int(np.searchsorted(ay, iy + m, side="right")))
+            off = ayx[sl] - ((iy - m) * tables.bw + ix - tables.width)
+            absent, diff = tables.box(k)
+            Lv = L[:, sl]
+            Lv += absent.take(off)
+            Lv += (top[:, sl] == k) * diff.take(off)
+            bv = base[sl]
+            bv[tables.exclusion.take(off)] = 0.0  # body exclusion
+            if claimed is not None:
+                claimed[sl] += tables.claim.take(off)
+            elif tables.claim is not None:
+                bv *= 1.0 - min(float(q[j]), 1.0) * tables.claim.take(off)
+            t = np.tanh(a_half * Lv + b_half)
+            t *= phi_half[:, sl]
+            qv = q[sl]
+            np.sum(t, axis=0, out=qv)
+            qv += phi_sum_half[sl]
+            qv *= bv
+            if claimed is not None:
+                qv -= np.minimum(claimed[sl], 1.0)
+                np.maximum(qv, 0.0, out=qv)
         v = len(chosen)
         idx = np.array(chosen, dtype=np.int64).reshape(v, 3)
         pos = grid.origin + (idx[:, [1, 0]] + 0.5) / grid.cells_per_m
         hyps.append(Hypothesis(
-            h=hi, pos=pos, vel=st.velocity[idx[:, 2]].reshape(v, 2), community=idx[:, 2],
+            h=hi, pos=pos, vel=state0.velocity[idx[:, 2]].reshape(v, 2), community=idx[:, 2],
             cov=np.broadcast_to(var * np.eye(2), (v, 2, 2)).copy(), error=float(err)))
         logger.debug("hypothesis %d: %d virtual agents, error %.3f", hi, v, err)
     return q0, hyps  # Alg. 1, line 27

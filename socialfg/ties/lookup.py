@@ -50,6 +50,8 @@ def mean_one_density(model: TieModel, kind: str) -> NDArray:
     return dens / mean
 
 
+BOX_CACHE_SIZE = 64  # centred boxes kept (one per community heading in use)
+
 class TieLookup:
     r"""Cached agent-frame rasters of :math:`\log\big((p_\tau / \bar p_\tau) * \mathcal{N}(0, \sigma^2 I)\big)`.
 
@@ -255,6 +257,8 @@ class TieLookup:
             box[1, off[:, 0] + m, off[:, 1] + m] = la[0]
             box[2] = box[0] - box[1]
             box.setflags(write=False)
+            if len(self._box_cache) >= BOX_CACHE_SIZE:  # bounded: headings change every frame
+                self._box_cache.pop(next(iter(self._box_cache)))
             self._box_cache[key] = box
         return box
 
