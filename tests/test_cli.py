@@ -89,3 +89,30 @@ def test_evaluate_end_to_end(tmp_path, repo_root):
                  "--seed", "1", "--out", str(out), cwd=repo_root)
     assert r2.returncode == 0
     assert json.loads((out / "summary.json").read_text())["methods"] == s["methods"]
+
+
+def test_ties_occlusion_impute_commands(tmp_path, repo_root):
+    out = tmp_path / "ties"
+    r = run_cli("-q", "ties", "--data", HERMES, "--out", str(out), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    info = json.loads((out / "ties.json").read_text())
+    assert info["n_strong"] > 0 and 0 < info["entropy"]["strong"] < 1 and 0 < info["entropy"]["absent"] < 1
+    assert (out / "ties.png").stat().st_size > 5_000
+    r = run_cli("-q", "occlusion", "--data", HERMES, "--robots", "2", "--frame-stride", "8",
+                "--out", str(tmp_path / "occ"), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    occ = json.loads((tmp_path / "occ" / "occlusion.json").read_text())
+    total = sum(occ[k] for k in ("fully_visible", "partially_occluded", "largely_occluded", "fully_occluded"))
+    assert total == pytest.approx(1.0)
+    # impute with the model learned above (no relearning), at a frame in the middle of the path
+    r = run_cli("-q", "impute", "--data", HERMES, "--robot-id", "30", "--ties", str(out / "model.npz"),
+                "--hypotheses", "3", "--out", str(tmp_path / "imp"), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    import numpy as np
+
+    with np.load(tmp_path / "imp" / "hypotheses.npz") as z:
+        assert z["q"].shape == (128, 128) and 0 <= z["q"].min() and z["q"].max() <= 1
+        assert {"hyp0_pos", "hyp1_pos", "hyp2_pos"} <= set(z.files)
+    r = run_cli("impute", "--data", HERMES, "--robot-id", "30", "--frame", "1", "--ties", str(out / "model.npz"),
+                "--out", str(tmp_path / "imp2"), cwd=repo_root)
+    assert r.returncode == 2 and "--frame 1" in r.stderr

@@ -115,7 +115,7 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
                 progress: Progress = _no_progress) -> SocialModel:
     """Tie histograms, walkable prior and calibration from the training split only."""
     ties = learn_tie_model(train, cfg=cfg.ties)
-    walk = walkable_map(train.pos) if cfg.imputation.use_walkable else None
+    walk = walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m) if cfg.imputation.use_walkable else None
     calib = _default_calibration(cfg)
     if cfg.imputation.calibrate:
         calib = _fit_calibration(train, scene, ties, walk, cfg=cfg, rng=rng, progress=progress)

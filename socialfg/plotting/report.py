@@ -173,6 +173,7 @@ def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: float = 100) -> Pa
     try:
         with os.fdopen(fd, "wb") as fh:
             fig.savefig(fh, format=fmt, dpi=dpi)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; figures are for sharing
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -300,6 +301,7 @@ def write_gif(frames: Sequence[Callable[[], Figure] | ArrayLike], path: str | os
         with os.fdopen(fd, "wb") as fh:
             images[0].save(fh, format="GIF", save_all=True, append_images=images[1:],
                            duration=int(round(1000.0 / fps)), loop=0)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, out)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
