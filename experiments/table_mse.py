@@ -1,8 +1,10 @@
 """README table: vanilla vs ties occupancy MSE (paper Fig. Pred-results-MSE) per bundled dataset.
 
 Runs ``socialfg.evaluation.runner.evaluate`` (learn on the first 70 %, robots from the last 30 %)
-for every HERMES run and ETH (plus Zara with --all) and writes one summary per dataset and a
-markdown table. Runtime: about 10-20 minutes for the default set on 2 cores.
+for every bundled dataset and writes one summary per dataset and a
+markdown table. A second run per dataset on the same robots, with ``imputation.tie_evidence =
+false``, is the ablation "prior-only": q from the calibrated base rate of unseen walkable cells,
+no ties. Runtime: about 5 minutes for all bundled datasets on 2 cores.
 
     python experiments/table_mse.py --out results/mse
 """
@@ -14,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from socialfg.config import load_config
+from socialfg.config import load_config, merge_config
 from socialfg.data import load_scene
 from socialfg.evaluation.io import write_json, write_rows_parquet
 from socialfg.evaluation.runner import evaluate
@@ -22,8 +24,7 @@ from socialfg.evaluation.runner import evaluate
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from datasets import DATASETS  # noqa: E402
 
-DEFAULT = [k for k in DATASETS if k.startswith("HERMES")] + ["ETH seq_eth", "ETH seq_hotel"]
-EXTRA = ["UCY zara01", "UCY zara02"]
+DEFAULT = list(DATASETS)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -33,15 +34,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--robots", type=int, default=10)
     ap.add_argument("--max-frames", type=int, default=40)
     ap.add_argument("--hypotheses", type=int, default=10)
-    ap.add_argument("--datasets", type=str, default=None, help="comma-separated names (default: HERMES + ETH)")
-    ap.add_argument("--all", action="store_true", help="also Zara")
+    ap.add_argument("--datasets", type=str, default=None, help="comma-separated names (default: all bundled)")
     ap.add_argument("--out", type=Path, default=Path("results/mse"))
     ap.add_argument("--quick", action="store_true", help="2 robots, 8 frames, H = 3")
     args = ap.parse_args(argv)
     robots, frames, hyp = (2, 8, 3) if args.quick else (args.robots, args.max_frames, args.hypotheses)
     cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": frames,
                                     "imputation.hypotheses": hyp})
-    names = args.datasets.split(",") if args.datasets else DEFAULT + (EXTRA if args.all else [])
+    names = args.datasets.split(",") if args.datasets else DEFAULT
     rows = []
     for name in names:
         t0 = time.time()
@@ -52,8 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         write_json(args.out / f"{slug}.json", res.summary)
         write_rows_parquet(args.out / f"{slug}.parquet", res.rows)
         m = res.summary["methods"]
+        # Ablation: the same robots with q from the calibrated prior of unseen walkable cells only.
+        cfg_prior = merge_config(cfg, {"imputation": {"tie_evidence": False}})
+        prior = evaluate(scene, cfg=cfg_prior, methods=("ties",), robot_ids=res.summary["robots"],
+                         cache_dir=args.out / "cache" / f"{slug}-prior")
+        write_json(args.out / f"{slug}-prior.json", prior.summary)
         row = {"dataset": name, "robots": len(res.summary["robots"]), "frames": res.summary["n_frames"],
                "density": res.summary["density_mean"], "vanilla": m["vanilla"]["mse"], "ties": m["ties"]["mse"],
+               "prior_only": prior.summary["methods"]["ties"]["mse"],
                "vanilla_unseen": m["vanilla"]["mse_unseen"], "ties_unseen": m["ties"]["mse_unseen"],
                "recall": m["ties"]["hidden_recall"], "precision": m["ties"]["hidden_precision"],
                "n_virtual": m["ties"]["n_virtual_mean"], "calib": res.summary["model"]["calibration"]}
@@ -62,12 +68,14 @@ def main(argv: list[str] | None = None) -> int:
     write_json(args.out / "mse.json", {"seed": cfg.seed, "robots": robots, "max_frames": frames,
                                        "hypotheses": hyp, "rows": rows})
     lines = ["| dataset | robots / frames | density (/m²) | MSE vanilla | MSE ties | ties/vanilla | "
-             "MSE unseen vanilla | MSE unseen ties | hidden recall | hidden precision | virtual / hyp. |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "prior-only/vanilla | MSE unseen vanilla | MSE unseen ties | hidden recall | hidden precision | "
+             "virtual / hyp. |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         prec = "–" if r["precision"] is None else f"{r['precision']:.2f}"
         lines.append(f"| {r['dataset']} | {r['robots']} / {r['frames']} | {r['density']:.2f} | {r['vanilla']:.4f} | "
-                     f"{r['ties']:.4f} | {r['ties'] / r['vanilla']:.3f} | {r['vanilla_unseen']:.4f} | "
+                     f"{r['ties']:.4f} | {r['ties'] / r['vanilla']:.3f} | {r['prior_only'] / r['vanilla']:.3f} | "
+                     f"{r['vanilla_unseen']:.4f} | "
                      f"{r['ties_unseen']:.4f} | {r['recall']:.2f} | {prec} | {r['n_virtual']:.1f} |")
     (args.out / "mse.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

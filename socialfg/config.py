@@ -82,6 +82,7 @@ class ImputationConfig:
     sensor_sigma_m: float = 0.1  # Gaussian sensor model for the pre-filtered maps
     min_separation_m: float = 0.35  # no two agents closer than this (body exclusion)
     use_walkable: bool = True
+    tie_evidence: bool = True  # false = ablation: q from the calibrated prior of unseen walkable cells only
     walkable_dilate_m: float = 0.5  # walkable prior: training positions dilated by this (0.25 measured worse)
     calibrate: bool = True
     calibration_robots: int = 6

@@ -248,7 +248,7 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
 
     # Alg. 1, lines 6-17 in log form: L_k = sum_i log T_i^k, T_i^k = strong if c(z_i) = k else absent,
     # split as L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i) so each agent is visited once.
-    if m:
+    if m and cfg.tie_evidence:
         L = _detection_logs(grid, lookup, detections.pos, agent_headings(detections.vel, labels, velocity),
                             labels, kk)
     else:

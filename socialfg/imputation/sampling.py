@@ -195,8 +195,9 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
             off = ayx[sl] - ((iy - m) * tables.bw + ix - tables.width)
             absent, diff = tables.box(k)
             Lv = L[:, sl]
-            Lv += absent.take(off)
-            Lv += (top[:, sl] == k) * diff.take(off)
+            if cfg.tie_evidence:
+                Lv += absent.take(off)
+                Lv += (top[:, sl] == k) * diff.take(off)
             bv = base[sl]
             bv[tables.exclusion.take(off)] = 0.0  # body exclusion
             if claimed is not None:
