@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from socialfg.config import Config, to_dict
 from socialfg.data import temporal_split
 from socialfg.errors import InputError
+from socialfg.evaluation.io import write_json
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import (
     hidden_match_counts,
@@ -165,22 +166,6 @@ def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibra
 def _config_hash(cfg: Config, extra: dict[str, Any]) -> str:
     blob = json.dumps({"cfg": to_dict(cfg), **extra}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=_json_default))
-    tmp.replace(path)
-
-
-def _json_default(o):
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o))
 
 
 def evaluate_robot(
@@ -339,7 +324,7 @@ def evaluate(
                                                split_frame=split_frame, advance=advance)
             if cache is not None:
                 cache.parent.mkdir(parents=True, exist_ok=True)
-                _write_json_atomic(cache, {"rows": r_rows, "extra": extra})
+                write_json(cache, {"rows": r_rows, "extra": extra})
         rows.extend(r_rows)
         occluded.extend(extra["occluded"])
         for k, v in extra["timing"].items():

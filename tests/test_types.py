@@ -1,0 +1,47 @@
+"""Plain data types: validation and the .npz round trip of a learned social model."""
+import numpy as np
+import pytest
+
+from socialfg.errors import DataFormatError, ShapeError
+from socialfg.types import Calibration, GridSpec, SocialModel, TieModel, Trajectories, WalkableMap
+
+
+def test_social_model_roundtrip(tmp_path):
+    r, t = np.linspace(0, 5, 21), np.linspace(-np.pi, np.pi, 37)
+    rng = np.random.default_rng(0)
+    ties = TieModel(r, t, rng.random((20, 36)), rng.random((20, 36)), 1.0, 10, 20)
+    walk = WalkableMap(GridSpec(np.array([-1.0, -2.0]), 4.0, (8, 12)), rng.random((8, 12)) > 0.5)
+    model = SocialModel(ties, Calibration(0.3, -1.2, 0.5, "kernel", 0.5), walk)
+    model.save(tmp_path / "m.npz")
+    back = SocialModel.load(tmp_path / "m.npz")
+    np.testing.assert_array_equal(back.ties.strong, ties.strong)
+    assert (back.ties.n_strong, back.ties.n_absent) == (10, 20)
+    assert back.calibration == model.calibration
+    np.testing.assert_array_equal(back.walkable.mask, walk.mask)
+    assert back.walkable.grid.cells_per_m == 4.0
+    assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_bad_model_file(tmp_path):
+    p = tmp_path / "x.npz"
+    p.write_bytes(b"not a zip")
+    with pytest.raises(DataFormatError, match="x.npz"):
+        SocialModel.load(p)
+
+
+def test_trajectories_validate():
+    ok = dict(frame=[0, 0, 1], t=[0.0, 0.0, 0.1], agent_id=[1, 2, 1], pos=np.zeros((3, 2)), vel=np.zeros((3, 2)), fps=10.0)
+    tr = Trajectories(**ok)
+    assert tr.frame_slice(0) == slice(0, 2) and not tr.pos.flags.writeable
+    with pytest.raises(ShapeError, match="sorted"):
+        Trajectories(**{**ok, "agent_id": [2, 1, 1]})
+    with pytest.raises(ShapeError, match="NaN"):
+        Trajectories(**{**ok, "pos": np.full((3, 2), np.nan)})
+
+
+def test_grid_indexing():
+    g = GridSpec.around(np.zeros(2), half_size_m=1.0, cells_per_m=8.0)
+    assert g.shape == (16, 16)
+    iy, ix, inside = g.to_index(np.array([[0.01, -0.01], [5.0, 0.0]]))
+    assert (iy[0], ix[0]) == (7, 8) and inside.tolist() == [True, False]
+    np.testing.assert_allclose(g.centers()[iy[0], ix[0]], [0.0625, -0.0625])
