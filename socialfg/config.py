@@ -45,10 +45,48 @@ class SensingConfig:
 
 @dataclass(frozen=True)
 class DetectionConfig:
-    detector: str = "oracle"
-    min_visible_rays: int = 3
-    pos_noise_std_m: float = 0.05
-    vel_noise_std_mps: float = 0.1
+    detector: str = "oracle"  # "oracle" (reads ground truth), "geometric", "learned"
+    min_visible_rays: int = 3  # a person is "visible" (detectable) when hit by this many rays
+    pos_noise_std_m: float = 0.05  # oracle only
+    vel_noise_std_mps: float = 0.1  # oracle only
+    nms_radius_m: float = 0.5  # non-maximum suppression (geometric and learned)
+    score_threshold: float = 0.5  # detections below this score are dropped before tracking
+    # geometric: range-jump segmentation, circle fitting, leg pairing
+    jump_base_m: float = 0.1  # segment break when |r_i - r_{i+1}| > jump_base_m + jump_rel * r
+    jump_rel: float = 0.03
+    min_segment_points: int = 2
+    max_leg_radius_m: float = 0.15
+    leg_pair_max_m: float = 0.55  # two legs closer than this form one person
+    # learned: DR-SPAAM-style cutouts and 1-D CNN (torch, lazily imported)
+    checkpoint: str = ""  # "" = the checkpoint shipped in socialfg/detection/checkpoints/
+    cutout_window_m: float = 1.0
+    cutout_points: int = 48
+    cutout_depth_m: float = 1.0
+    use_memory: bool = False  # spatial-attention memory over past scans (DR-SPAAM)
+    memory_alpha: float = 0.5
+    vote_radius_m: float = 0.3
+    # train-detector
+    train_scans: int = 4000
+    train_epochs: int = 8
+    train_batch: int = 1024
+    train_lr: float = 1e-3
+    train_noise_std_m: float = 0.01
+    train_dropout_prob: float = 0.01
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    motion_model: str = "ca"  # constant acceleration (the paper's tracker)
+    accel_noise_std: float = 1.0  # m/s^3 jerk noise (CA) driving the process noise
+    meas_noise_std_m: float = 0.08
+    gate: str = "mahalanobis"  # "mahalanobis" (chi-square) or "distance"
+    gate_chi2: float = 9.21  # 99 % for 2 dof
+    gate_distance_m: float = 0.8
+    birth_hits: int = 3  # confirmed after this many hits
+    birth_window: int = 5  # ... within this many frames
+    max_coast_s: float = 1.5  # delete after this long unassigned
+    max_coast_in_view_s: float = 0.5  # ... or this long while it should be visible
+    init_vel_std_mps: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -108,6 +146,7 @@ class Config:
     data: DataConfig = field(default_factory=DataConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
     ties: TiesConfig = field(default_factory=TiesConfig)
     communities: CommunityConfig = field(default_factory=CommunityConfig)
     imputation: ImputationConfig = field(default_factory=ImputationConfig)
@@ -117,7 +156,9 @@ class Config:
 
 _CHOICES = {
     "sensing.body_model": ("legs", "body"),
-    "detection.detector": ("oracle",),
+    "detection.detector": ("oracle", "geometric", "learned"),
+    "tracking.motion_model": ("ca", "cv"),
+    "tracking.gate": ("mahalanobis", "distance"),
     "imputation.calibration_target": ("kernel", "disk"),
 }
 _POSITIVE = {

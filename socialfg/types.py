@@ -295,6 +295,52 @@ class Detections:
         return len(self.pos)
 
 
+class TrackStatus:
+    """Track status codes (int8 in ``Tracks.status``)."""
+
+    TENTATIVE = 0  # born, not yet confirmed by enough hits
+    CONFIRMED = 1  # matched to a detection this frame
+    COASTING = 2  # confirmed earlier, unmatched this frame (predicted only)
+
+
+@dataclass(frozen=True, slots=True)
+class Tracks:
+    """Tracker output at one time step.
+
+    Attributes:
+        t: seconds.
+        track_id: (K,) int64, unique over the tracker's lifetime.
+        pos: (K, 2) float64, metres, world frame.
+        vel: (K, 2) float64, m/s, world frame.
+        cov: (K, 4, 4) float64 covariance of (x, y, vx, vy), SI units.
+        status: (K,) int8, :class:`TrackStatus` codes.
+        hits: (K,) int64 number of detections assigned so far.
+        age_s: (K,) float64 seconds since the last assigned detection (0 when matched now).
+    """
+
+    t: float
+    track_id: IntArray
+    pos: FloatArray
+    vel: FloatArray
+    cov: FloatArray
+    status: NDArray[np.int8]
+    hits: IntArray
+    age_s: FloatArray
+
+    def __post_init__(self) -> None:
+        k = len(np.asarray(self.track_id).reshape(-1))
+        _set(self, "track_id", _check("Tracks.track_id", np.asarray(self.track_id).reshape(-1), (k,), np.int64))
+        _set(self, "pos", _check("Tracks.pos", np.asarray(self.pos).reshape(-1, 2), (k, 2)))
+        _set(self, "vel", _check("Tracks.vel", np.asarray(self.vel).reshape(-1, 2), (k, 2)))
+        _set(self, "cov", _check("Tracks.cov", np.asarray(self.cov).reshape(-1, 4, 4), (k, 4, 4)))
+        _set(self, "status", _check("Tracks.status", np.asarray(self.status).reshape(-1), (k,), np.int8))
+        _set(self, "hits", _check("Tracks.hits", np.asarray(self.hits).reshape(-1), (k,), np.int64))
+        _set(self, "age_s", _check("Tracks.age_s", np.asarray(self.age_s).reshape(-1), (k,)))
+
+    def __len__(self) -> int:
+        return len(self.track_id)
+
+
 @dataclass(frozen=True, slots=True)
 class TieModel:
     """Learned polar histograms of social ties, paper §Social Ties, p(delta | tau, H).
