@@ -50,6 +50,13 @@ def _add_eval_args(p: argparse.ArgumentParser, *, robots_default: int | None) ->
     p.add_argument("--hypotheses", type=int, default=None, help="H, imputed crowds per frame (paper: H samples)")
     p.add_argument("--ties", dest="ties_model", type=Path, default=None,
                    help="a social model .npz from 'socialfg ties' instead of learning on the training split")
+    _add_detector_arg(p)
+
+
+def _add_detector_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--detector", choices=["oracle", "geometric", "learned"], default=None,
+                   help="person detector on the scans (default: the config's, 'learned'); 'oracle' reads the "
+                        "ground truth and skips the tracker (ablations only)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -91,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame", type=int, default=None, help="frame (default: the middle of its test-split path)")
     p.add_argument("--hypotheses", type=int, default=None, help="H")
     p.add_argument("--ties", dest="ties_model", type=Path, default=None, help="social model .npz")
+    _add_detector_arg(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
     p = sub.add_parser("ties", formatter_class=_Formatter, help="learn the social model of a dataset",
@@ -118,6 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--min-people", type=int, default=30, help="people within 8 m required per frame")
     p.add_argument("--config", type=Path, default=None, help="TOML config file")
     p.add_argument("--seed", type=int, default=0, help="seed")
+    _add_detector_arg(p)
     return parser
 
 
@@ -148,6 +157,8 @@ def _config(args: argparse.Namespace):
         over["imputation.hypotheses"] = args.hypotheses
     if getattr(args, "max_frames", None) is not None:
         over["evaluation.max_frames"] = args.max_frames
+    if getattr(args, "detector", None) is not None:
+        over["detection.detector"] = args.detector
     return load_config(args.config, over)
 
 

@@ -30,6 +30,7 @@ from socialfg.evaluation.metrics import (
     local_density,
     occupancy_mse,
 )
+from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.evaluation.simulation import FrameObservation, robot_frames, sample_period_s
 from socialfg.imputation import calibration_samples, fit_calibration, impute, walkable_map, walkable_on_grid
 from socialfg.sensing import occlusion_classes
@@ -172,8 +173,8 @@ def evaluate_robot(
     traj: Trajectories, scene: Scene, robot_id: int, model: SocialModel, *, cfg: Config,
     methods: tuple[str, ...], rng: np.random.Generator, split_frame: int,
     advance: Callable[[int], None] = lambda n=1: None,
-) -> tuple[list[dict[str, Any]], dict[str, Any], Example | None]:
-    """Evaluate one robot: rows per (frame, method, hypothesis), occlusion and timing samples."""
+) -> tuple[list[dict[str, Any]], dict[str, Any], Example | None, PerceptionLog]:
+    """Evaluate one robot: rows per (frame, method, hypothesis), occlusion, timing, perception log."""
     lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
     frames = eval_frames(traj, robot_id, cfg=cfg, split_frame=split_frame)
     rows: list[dict[str, Any]] = []
@@ -183,7 +184,9 @@ def evaluate_robot(
     r_sim, r_imp = rng.spawn(2)
     imp_rngs = iter(r_imp.spawn(max(1, len(frames))))
     sigma = cfg.evaluation.kernel_sigma_m
-    for obs in robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames):
+    plog = PerceptionLog()
+    for obs in robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
+                            on_frame=plog):
         times = dict(obs.timing_ms)
         det = obs.detections
         grid = obs.blind.grid
@@ -235,7 +238,7 @@ def evaluate_robot(
         advance(1)
     occ_all = np.concatenate(occluded) if occluded else np.zeros(0)
     extra = {"occluded": occ_all.tolist(), "timing": timing, "n_frames": len(frames)}
-    return rows, extra, best
+    return rows, extra, best, plog
 
 
 def summarize(rows: list[dict[str, Any]], methods: tuple[str, ...]) -> dict[str, Any]:
@@ -312,19 +315,24 @@ def evaluate(
     timing: dict[str, list[float]] = {}
     best: Example | None = None
     per_robot = []
+    logs: list[PerceptionLog] = []
     robot_rngs = r_eval.spawn(len(robots))
     for rid, rr in zip(robots, robot_rngs):
         cache = cache_dir / f"robot_{rid}_{key}.json" if cache_dir is not None else None
-        if cache is not None and cache.exists():
+        pcache = cache.with_suffix(".npz") if cache is not None else None
+        if cache is not None and cache.exists() and pcache.exists():
             data = json.loads(cache.read_text())
             r_rows, extra, ex = data["rows"], data["extra"], None
+            plog = PerceptionLog.load(pcache)
             advance(extra["n_frames"])
         else:
-            r_rows, extra, ex = evaluate_robot(traj, scene, rid, model, cfg=cfg, methods=methods, rng=rr,
-                                               split_frame=split_frame, advance=advance)
+            r_rows, extra, ex, plog = evaluate_robot(traj, scene, rid, model, cfg=cfg, methods=methods, rng=rr,
+                                                     split_frame=split_frame, advance=advance)
             if cache is not None:
                 cache.parent.mkdir(parents=True, exist_ok=True)
+                plog.save(pcache)
                 write_json(cache, {"rows": r_rows, "extra": extra})
+        logs.append(plog)
         rows.extend(r_rows)
         occluded.extend(extra["occluded"])
         for k, v in extra["timing"].items():
@@ -350,6 +358,7 @@ def evaluate(
         "methods": summarize(rows, methods),
         "occlusion": occlusion_classes(np.asarray(occluded)),
         "timing_ms": {k: float(np.median(v)) for k, v in timing.items()},
+        **perception_scores(logs, detector=cfg.detection.detector),
         "model": {"n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent,
                   "calibration": {"a": model.calibration.a, "b": model.calibration.b,
                                   "target": model.calibration.target,

@@ -1,23 +1,23 @@
 """Replay a recorded crowd with one pedestrian replaced by the robot (paper §Real Crowd + Simulated Robot).
 
 The robot follows the replaced person's path; at every frame of the recording it scans the
-others with the simulated LiDAR and runs the detector; the tie classes between detections come
-from the detections' own history over the last t_c seconds (never from the ground truth, except
-through the oracle detector's identities). Frames where the caller wants results are yielded as
+others with the simulated LiDAR, runs the detector and the tracker; the tie classes between the
+tracked people come from their own history over the last t_c seconds (never from the ground
+truth, except through the clearly named oracle detector's identities). Frames where the caller wants results are yielded as
 :class:`FrameObservation`.
 """
 from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import Config
-from socialfg.detection import oracle_detections
+from socialfg.detection import make_detector, oracle_detections
 from socialfg.geometry import heading_from_velocity
 from socialfg.sensing import (
     BlindSpotMapper,
@@ -29,7 +29,9 @@ from socialfg.sensing import (
     simulate_scan,
 )
 from socialfg.ties import classify_window
-from socialfg.types import BlindSpotGrid, Detections, Obstacles, RobotPath, Scan, Trajectories
+from socialfg.tracking import VanillaMOT
+from socialfg.types import (BlindSpotGrid, Detections, Obstacles, RobotPath, Scan, TrackStatus, Tracks,
+                            Trajectories)
 
 
 @dataclass
@@ -40,7 +42,10 @@ class FrameObservation:
         frame, t: frame index and seconds.
         robot_pos: (2,) metres, world; robot_heading: radians, world.
         gt_id, gt_pos, gt_vel: (P,), (P, 2) m, (P, 2) m/s: everybody but the robot (evaluation only).
-        scan, blind, detections: robot sensing and detection outputs.
+        scan, blind: robot sensing outputs.
+        detections: what the robot believes: confirmed and coasting tracks (velocities from the
+            tracker), or the oracle's detections with their true identities.
+        raw_detections: the detector's output on this scan (before tracking).
         visible_frac, n_subtended: (P,) per ground-truth person (occlusion severity).
         tie, strong: (M, M) bool tie classes between the detections (from their history).
         timing_ms: per-stage wall time of this frame.
@@ -60,6 +65,7 @@ class FrameObservation:
     n_subtended: NDArray
     tie: NDArray
     strong: NDArray
+    raw_detections: Detections | None = None
     timing_ms: dict[str, float] = field(default_factory=dict)
 
 
@@ -93,6 +99,38 @@ def _history_window(history: deque, ids: NDArray, *, still_speed_mps: float) -> 
     return pos_w, head.reshape(w, m)
 
 
+@dataclass
+class PerceptionRecord:
+    """Per-frame record for the detection and tracking scores (every frame, not only the yielded).
+
+    Attributes:
+        frame: frame index.
+        gt_id, gt_pos: (P,), (P, 2) everybody but the robot.
+        in_range: (P,) bool within the LiDAR range; visible: (P,) bool hit by >= min_visible_rays rays.
+        det_pos, det_score: (M, 2), (M,) the detector's raw output.
+        track_id, track_pos: (K,), (K, 2) what the robot believes (tracks, or oracle detections).
+    """
+
+    frame: int
+    gt_id: NDArray
+    gt_pos: NDArray
+    in_range: NDArray
+    visible: NDArray
+    det_pos: NDArray
+    det_score: NDArray
+    track_id: NDArray
+    track_pos: NDArray
+
+
+def tracks_as_detections(tracks: Tracks) -> Detections:
+    """What the robot believes, in the detections type used downstream (ties, imputation).
+
+    Choice: confirmed tracks score 1, coasting ones 0.5; the position covariance is the track's.
+    """
+    score = np.where(tracks.status == TrackStatus.COASTING, 0.5, 1.0)
+    return Detections(tracks.t, tracks.pos, tracks.vel, tracks.cov[:, :2, :2], score, tracks.track_id)
+
+
 def robot_frames(
     traj: Trajectories,
     obstacles: Obstacles,
@@ -102,8 +140,14 @@ def robot_frames(
     rng: np.random.Generator,
     frame_filter: NDArray | None = None,
     path: RobotPath | None = None,
+    on_frame: Callable[[PerceptionRecord], None] | None = None,
 ) -> Iterator[FrameObservation]:
     """Run the robot's perception along its path; yield the frames in ``frame_filter``.
+
+    Per frame: LiDAR scan -> detector (``cfg.detection.detector``) -> tracker (Vanilla-MOT, except
+    for the ``oracle`` detector whose true identities replace it) -> what the robot believes
+    (``FrameObservation.detections``: tracks as detections, with velocities from the tracker) ->
+    tie classes from the believed agents' last t_c seconds.
 
     Args:
         traj: the full trajectory table (the robot's row is removed from the crowd).
@@ -113,6 +157,7 @@ def robot_frames(
         rng: randomness of the sensor noise and detector.
         frame_filter: (F,) int64 frames to yield (None = every frame of the path).
         path: a precomputed robot path (else built from ``traj``).
+        on_frame: called at every frame with a :class:`PerceptionRecord` (detection/MOT scores).
     Yields:
         One :class:`FrameObservation` per requested frame, in time order.
     """
@@ -124,6 +169,9 @@ def robot_frames(
     history: deque = deque(maxlen=window)
     mapper = BlindSpotMapper(cfg=cfg.sensing)
     sensing_rng, det_rng = rng.spawn(2)
+    oracle = cfg.detection.detector == "oracle"
+    detector = None if oracle else make_detector(cfg.detection)
+    tracker = None if oracle else VanillaMOT(cfg.tracking)
     for k, frame in enumerate(path.frame):
         if frame > last_wanted:
             break
@@ -138,24 +186,47 @@ def robot_frames(
         circles, owner = body_circles(pos, vel, heading, ids, t, cfg=cfg.sensing)
         scan = simulate_scan(pose, circles, owner, obstacles, t=t, cfg=cfg.sensing, rng=sensing_rng)
         t1 = time.perf_counter()
-        det = oracle_detections(scan, ids, pos, vel, cfg=cfg.detection, rng=det_rng)
-        t2 = time.perf_counter()
-        history.append(det)
-        if int(frame) not in wanted:
-            continue
         grid = local_grid(path.pos[k], cfg.sensing)
-        blind = blind_spot_grid(scan, grid, cfg=cfg.sensing, mapper=mapper)
-        t2b = time.perf_counter()
-        vis, _, n_sub = person_visibility(scan, circles, owner, ids, cfg=cfg.sensing)
+        want = int(frame) in wanted
+        blind = blind_spot_grid(scan, grid, cfg=cfg.sensing, mapper=mapper) if (want or tracker) else None
+        t1b = time.perf_counter()
+        if oracle:
+            raw = oracle_detections(scan, ids, pos, vel, cfg=cfg.detection, rng=det_rng)
+            believed = raw
+            t2 = t2t = time.perf_counter()
+        else:
+            raw = detector.detect(scan)
+            raw = _above(raw, cfg.detection.score_threshold)
+            t2 = time.perf_counter()
+            tracks = tracker.step(raw, t=t, blind=blind)
+            believed = tracks_as_detections(tracks)
+            t2t = time.perf_counter()
+        history.append(believed)
+        vis = n_hit = n_sub = None
+        if on_frame is not None or want:
+            vis, n_hit, n_sub = person_visibility(scan, circles, owner, ids, cfg=cfg.sensing)
         t3 = time.perf_counter()
-        pos_w, head_w = _history_window(history, det.track_id, still_speed_mps=cfg.ties.still_speed_mps)
+        if on_frame is not None:
+            in_range = np.linalg.norm(pos - path.pos[k], axis=1) <= cfg.sensing.range_max_m
+            on_frame(PerceptionRecord(int(frame), ids, pos, in_range, n_hit >= cfg.detection.min_visible_rays,
+                                      raw.pos, raw.score, believed.track_id, believed.pos))
+        if not want:
+            continue
+        pos_w, head_w = _history_window(history, believed.track_id, still_speed_mps=cfg.ties.still_speed_mps)
         tie, strong = classify_window(pos_w, head_w, cfg=cfg.ties)
         t4 = time.perf_counter()
         yield FrameObservation(
             frame=int(frame), t=t, robot_pos=path.pos[k].copy(), robot_heading=float(path.heading[k]),
-            gt_id=ids, gt_pos=pos, gt_vel=vel, scan=scan, blind=blind, detections=det,
-            visible_frac=vis, n_subtended=n_sub, tie=tie, strong=strong,
-            timing_ms={"lidar": 1e3 * (t1 - t0), "detection": 1e3 * (t2 - t1),
-                       "blind_spot_map": 1e3 * (t2b - t2),
-                       "visibility": 1e3 * (t3 - t2b), "tie_classes": 1e3 * (t4 - t3)},
+            gt_id=ids, gt_pos=pos, gt_vel=vel, scan=scan, blind=blind, detections=believed,
+            visible_frac=vis, n_subtended=n_sub, tie=tie, strong=strong, raw_detections=raw,
+            timing_ms={"lidar": 1e3 * (t1 - t0), "blind_spot_map": 1e3 * (t1b - t1),
+                       "detection": 1e3 * (t2 - t1b), "tracking": 1e3 * (t2t - t2),
+                       "visibility": 1e3 * (t3 - t2t), "tie_classes": 1e3 * (t4 - t3)},
         )
+
+
+def _above(det: Detections, threshold: float) -> Detections:
+    keep = det.score >= threshold
+    if np.all(keep):
+        return det
+    return Detections(det.t, det.pos[keep], det.vel[keep], det.cov[keep], det.score[keep], det.track_id[keep])

@@ -123,11 +123,12 @@ def ray_circle_pairs(pose: NDArray, angles: NDArray, circles: NDArray, *,
     half = np.arcsin(rad[cand] / dist[cand])
     bearing = np.arctan2(d[cand, 1], d[cand, 0]) - pose[2] - a0
     bearing = np.mod(bearing, 2.0 * np.pi)  # in [0, 2 pi) from the first ray
-    # Candidates around the bearing and one turn below it, so circles straddling the first ray
-    # (bearing just under 2 pi) reach rays 0, 1, ...; indices outside the fan are dropped.
-    bearing = np.concatenate([bearing, bearing - 2.0 * np.pi])
-    half = np.concatenate([half, half])
-    cand = np.concatenate([cand, cand])
+    # Candidates around the bearing and one turn below and above it, so circles straddling the
+    # first ray reach rays 0, 1, ... (bearing just under 2 pi) and the last rays (bearing just over
+    # 0); indices outside the fan are dropped.
+    bearing = np.concatenate([bearing, bearing - 2.0 * np.pi, bearing + 2.0 * np.pi])
+    half = np.concatenate([half, half, half])
+    cand = np.concatenate([cand, cand, cand])
     lo = np.maximum(np.floor((bearing - half) / step).astype(np.int64), 0)
     hi = np.minimum(np.ceil((bearing + half) / step).astype(np.int64), n_rays - 1)
     count = np.maximum(hi - lo + 1, 0)

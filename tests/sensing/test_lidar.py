@@ -180,3 +180,25 @@ def test_body_model_one_circle():
     circles, owner = body_circles(pos, np.ones((2, 2)), np.zeros(2), np.array([1, 2]), 0.0, cfg=cfg)
     np.testing.assert_allclose(circles, [[1.0, 2.0, 0.2], [3.0, 4.0, 0.2]])
     assert owner.dtype == np.int64 and owner.tolist() == [1, 2]
+
+
+def test_circle_straddling_the_first_ray_from_both_sides():
+    """A leg just past -pi (behind the robot) is hit by the last rays and the first ones alike."""
+    import numpy as np
+
+    from socialfg.config import SensingConfig
+    from socialfg.sensing import simulate_scan
+    from socialfg.types import Obstacles
+
+    cfg = SensingConfig()
+    for y in (-0.01, 0.01):
+        circles = np.array([[-3.0, y, 0.06]])
+        scan = simulate_scan(np.zeros(3), circles, np.array([7]), Obstacles(), t=0.0, cfg=cfg)
+        hit = np.flatnonzero(scan.hit_agent == 7)
+        assert len(hit) >= 4, hit
+        # brute force: every ray whose line passes within r of the centre, in front of the robot
+        u = np.stack([np.cos(scan.angles), np.sin(scan.angles)], 1)
+        b = u @ circles[0, :2]
+        perp = np.abs(u[:, 0] * circles[0, 1] - u[:, 1] * circles[0, 0])
+        expected = np.flatnonzero((b > 0) & (perp <= 0.06))
+        np.testing.assert_array_equal(np.sort(hit), expected)

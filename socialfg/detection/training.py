@@ -1,0 +1,330 @@
+"""Training data and training loop of the ``learned`` detector (``socialfg train-detector``).
+
+Scans are simulated by our own sensing module along robot paths in the *training* split of each
+scene (a random eligible pedestrian replaced by the robot, :func:`simulated_scans`),
+with range noise and dropouts on. Point labels come from the simulator's ground truth
+(``Scan.hit_agent``): offline training on the training split only, never at detection time.
+torch is imported inside the functions (and through :mod:`socialfg.detection.learned`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialfg.config import Config
+from socialfg.data import temporal_split
+from socialfg.detection.cutouts import make_cutouts, point_xy, to_polar_frame
+from socialfg.errors import InputError
+from socialfg.geometry import heading_from_velocity
+from socialfg.sensing import body_circles, robot_path, simulate_scan
+from socialfg.types import Obstacles, Scan, Scene, Trajectories
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[str, int], Callable[[int], None]]
+VAL_FRACTION = 0.1  # scans held out for validation
+REG_WEIGHT = 1.0  # weight of the offset loss against the classification loss
+SMOOTH_L1_BETA_M = 0.1  # metres: quadratic below, linear above
+MAX_ROBOTS_PER_SCENE = 40  # robots sampled per scene (more robots = more diverse crowds)
+
+
+def _no_progress(stage: str, total: int) -> Callable[[int], None]:
+    return lambda n=1: None
+
+
+def _eligible_robots(train, *, min_duration_s: float) -> NDArray:
+    """(R,) int64 ids observed for at least ``min_duration_s`` (as ``evaluation.runner.eligible_robots``;
+    not imported from there because the runner imports the whole pipeline, detection included)."""
+    ids = np.unique(train.agent_id)
+    dur = np.array([np.ptp(train.t[train.agent_id == i]) for i in ids]) if len(ids) else np.zeros(0)
+    return ids[dur >= min_duration_s]
+
+
+def simulated_scans(train: Trajectories, obstacles: Obstacles, robot_id: int, frames: NDArray, *,
+                    cfg: Config, rng: np.random.Generator) -> Iterator[tuple[Scan, NDArray, NDArray]]:
+    """Scans of the robot replacing ``robot_id`` at ``frames``, with the crowd's ground truth.
+
+    The same sensing chain as :func:`socialfg.evaluation.simulation.robot_frames` (robot path,
+    everybody else's leg circles, simulated LiDAR with ``cfg.sensing`` noise), without the
+    per-frame blind-spot maps, detector and tie classes that training does not need. The scan
+    simulation is stateless, so only the wanted frames are simulated.
+
+    Yields:
+        scan, gt_id (P,) int64, gt_pos (P, 2) float64 metres world.
+    """
+    path = robot_path(train, robot_id, cfg=cfg.sensing)
+    k_of = {int(f): k for k, f in enumerate(path.frame)}
+    for frame in frames:
+        k = k_of.get(int(frame))
+        if k is None:
+            continue
+        sl = train.frame_slice(int(frame))
+        ids = train.agent_id[sl]
+        keep = ids != robot_id
+        ids, pos, vel = ids[keep], train.pos[sl][keep], train.vel[sl][keep]
+        heading = heading_from_velocity(vel, ids, still_speed_mps=cfg.sensing.still_speed_mps)
+        t = float(path.t[k])
+        pose = np.array([path.pos[k, 0], path.pos[k, 1], path.heading[k]])
+        circles, owner = body_circles(pos, vel, heading, ids, t, cfg=cfg.sensing)
+        yield simulate_scan(pose, circles, owner, obstacles, t=t, cfg=cfg.sensing, rng=rng), ids, pos
+
+
+def scan_labels(scan, gt_id: NDArray, gt_pos: NDArray, idx: NDArray, *,
+                min_visible_rays: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Ground-truth label, ignore mask and centre offset of the points ``idx`` of one scan.
+
+    A point is a person point when its ray hit a person hit by at least ``min_visible_rays`` rays;
+    a point on a person seen by fewer rays is *ignored* (neither person nor background: the
+    evaluation does not count such people either). The offset is the person's centre minus the
+    point, in the point's polar frame (along the ray, across it), metres; zero for background.
+
+    Args:
+        scan: a simulated scan (reads ``hit_agent``: training only).
+        gt_id: (P,) int64 ids of the people present; gt_pos: (P, 2) float64 m world.
+        idx: (N,) int64 rays with a return.
+        min_visible_rays: visibility threshold.
+    Returns:
+        label (N,) bool, ignore (N,) bool, offset (N, 2) float32.
+    """
+    hit = scan.hit_agent[idx]
+    ids, counts = np.unique(scan.hit_agent[scan.hit_agent >= 0], return_counts=True)
+    visible = ids[counts >= min_visible_rays]
+    label = np.isin(hit, visible)
+    ignore = (hit >= 0) & ~label
+    offset = np.zeros((len(idx), 2), dtype=np.float32)
+    if label.any():
+        order = np.argsort(gt_id)
+        rows = order[np.searchsorted(gt_id[order], hit[label])]
+        x, y, th = scan.pose
+        d = gt_pos[rows] - np.array([x, y])
+        c, s = np.cos(th), np.sin(th)
+        centre = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])  # robot frame
+        pt = point_xy(scan.angles, scan.ranges, idx[label])
+        offset[label] = to_polar_frame(centre - pt, scan.angles[idx[label]]).astype(np.float32)
+    return label, ignore, offset
+
+
+def generate_training_data(
+    scenes: Sequence[Scene], *, cfg: Config, n_scans: int, rng: np.random.Generator,
+    progress: Progress | None = None,
+) -> tuple[NDArray, NDArray, NDArray, dict[str, Any]]:
+    """Cutouts, labels and offsets from simulated scans of the training splits.
+
+    Per scene (``n_scans`` spread evenly over the scenes): the training split
+    (``temporal_split(traj, cfg.data.train_fraction)``), up to ``MAX_ROBOTS_PER_SCENE`` random
+    eligible pedestrians (observed >= ``cfg.evaluation.min_robot_duration_s``) replaced in turn
+    by the robot, every k-th frame of each path (k chosen so the scene yields its share, random
+    start), sensing noise ``train_noise_std_m`` and dropouts ``train_dropout_prob`` on. Points on
+    people seen by fewer than ``min_visible_rays`` rays are left out (see :func:`scan_labels`).
+
+    Args:
+        scenes: loaded scenes (full tables; only their training split is used).
+        cfg: configuration (data split, sensing, detection cutout and train settings).
+        n_scans: total number of scans.
+        rng: randomness (robot choice, frame phase, sensor noise).
+        progress: optional ``progress(stage, total) -> advance(n)``.
+    Returns:
+        cut: (N, cutout_points) float32; label: (N,) bool; offset: (N, 2) float32 metres;
+        meta: ``scan_index`` (N,) int64 (scan of each point), ``scene`` (S,) scene index of each
+        scan, ``scene_names``, ``n_ignored``.
+    Raises:
+        InputError: no scene, or a scene without an eligible robot in its training split.
+    """
+    if not scenes:
+        raise InputError("generate_training_data: no scenes given")
+    advance = (progress or _no_progress)("training scans", int(n_scans))
+    det = cfg.detection
+    sim_cfg = dataclasses.replace(cfg, sensing=dataclasses.replace(
+        cfg.sensing, range_noise_std_m=det.train_noise_std_m, dropout_prob=det.train_dropout_prob))
+    share = np.full(len(scenes), n_scans // len(scenes))
+    share[: n_scans % len(scenes)] += 1
+    cuts, labels, offsets, scan_index, scan_scene = [], [], [], [], []
+    n_ignored = 0
+    for s_i, (scene, n_s, s_rng) in enumerate(zip(scenes, share, rng.spawn(len(scenes)))):
+        if n_s == 0:
+            continue
+        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        elig = _eligible_robots(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
+        if len(elig) == 0:
+            raise InputError(f"{scene.name}: no eligible robot in the training split")
+        robots = s_rng.permutation(elig)[:MAX_ROBOTS_PER_SCENE]
+        paths = [train.frame[train.agent_id == r] for r in robots]
+        total = sum(len(p) for p in paths)
+        stride = max(1, int(total // n_s))
+        got = 0
+        for rid, frames, r_rng in zip(robots, paths, s_rng.spawn(len(robots))):
+            if got >= n_s:
+                break
+            start = int(r_rng.integers(stride))
+            wanted = frames[start::stride][: n_s - got]
+            if len(wanted) == 0:
+                continue
+            for scan, gt_id, gt_pos in simulated_scans(train, scene.obstacles, int(rid), wanted,
+                                                       cfg=sim_cfg, rng=r_rng):
+                idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=det.cutout_window_m,
+                                        n_points=det.cutout_points, depth_m=det.cutout_depth_m)
+                lab, ign, off = scan_labels(scan, gt_id, gt_pos, idx,
+                                            min_visible_rays=det.min_visible_rays)
+                keep = ~ign
+                n_ignored += int(ign.sum())
+                cuts.append(cut[keep])
+                labels.append(lab[keep])
+                offsets.append(off[keep])
+                scan_index.append(np.full(int(keep.sum()), len(scan_scene), dtype=np.int64))
+                scan_scene.append(s_i)
+                got += 1
+                advance(1)
+    n_pts = cfg.detection.cutout_points
+    meta = dict(scan_index=np.concatenate(scan_index) if scan_index else np.zeros(0, dtype=np.int64),
+                scene=np.asarray(scan_scene, dtype=np.int64), scene_names=[s.name for s in scenes],
+                n_ignored=n_ignored)
+    if not cuts:
+        return np.zeros((0, n_pts), np.float32), np.zeros(0, bool), np.zeros((0, 2), np.float32), meta
+    return np.concatenate(cuts), np.concatenate(labels), np.concatenate(offsets), meta
+
+
+def _losses(logit, offset, label, target):
+    import torch.nn.functional as F
+
+    bce = F.binary_cross_entropy_with_logits(logit, label, reduction="mean")
+    pos = label > 0.5
+    if bool(pos.any()):
+        reg = F.smooth_l1_loss(offset[pos], target[pos], beta=SMOOTH_L1_BETA_M, reduction="mean")
+    else:
+        reg = logit.sum() * 0.0
+    return bce, reg
+
+
+def _evaluate(net, cut, label, target, *, batch: int) -> dict[str, float]:
+    """Validation loss, point accuracy at p = 0.5, offset error of person points (m)."""
+    import torch
+
+    net.eval()
+    logits, offs = [], []
+    with torch.no_grad():
+        for i in range(0, len(cut), batch):
+            lg, of = net(cut[i:i + batch])
+            logits.append(lg)
+            offs.append(of)
+    logit, off = torch.cat(logits), torch.cat(offs)
+    bce, reg = _losses(logit, off, label, target)
+    pos = label > 0.5
+    err = (off[pos] - target[pos]).numpy().astype(np.float64)
+    acc = float(((logit > 0) == pos).float().mean())
+    return dict(val_loss=float(bce + REG_WEIGHT * reg), val_bce=float(bce), val_accuracy=float(acc),
+                val_offset_err_m=float(np.mean(np.hypot(err[:, 0], err[:, 1]))) if len(err) else float("nan"),
+                pos_sigma_m=float(np.sqrt(np.mean(err**2))) if len(err) else 0.1,
+                val_points=int(len(cut)), val_person_points=int(pos.sum()))
+
+
+def train_detector(
+    scenes: Sequence[Scene], *, cfg: Config, rng: np.random.Generator, progress: Progress | None = None,
+    channels: tuple[int, ...] | None = None, convs_per_block: int = 1,
+) -> tuple[dict[str, Any], list[dict[str, float]]]:
+    """Train :class:`~socialfg.detection.learned.DrSpaamNet` on simulated training-split scans.
+
+    Loss: BCE with logits on the person label + ``REG_WEIGHT`` x smooth-L1 (beta
+    ``SMOOTH_L1_BETA_M``) on the offsets of person points. Adam (``train_lr``), cosine-decayed
+    over ``train_epochs`` epochs of ``train_batch`` points. 10 % of the *scans* are held out.
+
+    Choice: no ``pos_weight`` (person points are ~15-25 % of the points, not rare enough to
+    need it, and unweighted BCE keeps the probabilities calibrated, so ``score_threshold`` means
+    what it says). Randomness: weights are initialised and batches shuffled from one explicit
+    ``torch.Generator`` seeded from ``rng``; torch's global seed is never touched.
+
+    Args:
+        scenes: loaded scenes (their training splits are used).
+        cfg: configuration (``cfg.detection.train_*`` and cutout settings).
+        rng: root randomness for data and training.
+        progress: optional ``progress(stage, total) -> advance(n)``.
+        channels, convs_per_block: architecture (default ``DEFAULT_CHANNELS``, 1).
+    Returns:
+        payload: the checkpoint (``format``, ``config``, ``state_dict``, ``metrics``) for
+        :func:`save_checkpoint`; history: one dict per epoch (train loss and validation metrics).
+    """
+    import torch
+
+    from socialfg.detection.learned import CHECKPOINT_FORMAT, DEFAULT_CHANNELS, DEFAULT_MEMORY_K, DrSpaamNet
+
+    prog = progress or _no_progress
+    det = cfg.detection
+    data_rng, split_rng, torch_rng = rng.spawn(3)
+    cut, label, offset, meta = generate_training_data(scenes, cfg=cfg, n_scans=det.train_scans,
+                                                      rng=data_rng, progress=progress)
+    if len(cut) == 0 or not label.any():
+        raise InputError("train_detector: the scenes gave no person points to train on")
+    n_scans = len(meta["scene"])
+    val_scans = split_rng.permutation(n_scans)[: max(1, int(round(VAL_FRACTION * n_scans)))]
+    is_val = np.isin(meta["scan_index"], val_scans)
+    g = torch.Generator().manual_seed(int(torch_rng.integers(0, 2**62)))
+
+    chans = tuple(channels) if channels else DEFAULT_CHANNELS
+    net = DrSpaamNet(det.cutout_points, channels=chans, convs_per_block=convs_per_block)
+    net.init_weights(g)
+    x_tr, x_va = torch.from_numpy(cut[~is_val]), torch.from_numpy(cut[is_val])
+    y_tr = torch.from_numpy(label[~is_val].astype(np.float32))
+    y_va = torch.from_numpy(label[is_val].astype(np.float32))
+    o_tr, o_va = torch.from_numpy(offset[~is_val]), torch.from_numpy(offset[is_val])
+    n = len(x_tr)
+    batch = int(det.train_batch)
+    steps = max(1, -(-n // batch))
+    opt = torch.optim.Adam(net.parameters(), lr=det.train_lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=det.train_epochs * steps)
+    advance = prog("training", det.train_epochs * steps)
+    history: list[dict[str, float]] = []
+    for epoch in range(det.train_epochs):
+        net.train()
+        perm = torch.randperm(n, generator=g)
+        total = 0.0
+        for b in range(steps):
+            sel = perm[b * batch:(b + 1) * batch]
+            logit, off = net(x_tr[sel])
+            bce, reg = _losses(logit, off, y_tr[sel], o_tr[sel])
+            loss = bce + REG_WEIGHT * reg
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += float(loss.detach()) * len(sel)
+            advance(1)
+        row = dict(epoch=epoch + 1, train_loss=total / n, **_evaluate(net, x_va, y_va, o_va, batch=4 * batch))
+        history.append(row)
+        log.info("epoch %d: %s", epoch + 1, row)
+    final = history[-1]
+    metrics = {k: v for k, v in final.items() if k != "epoch"}
+    metrics.update(train_points=int(n), train_person_points=int(y_tr.sum()), scans=int(n_scans),
+                   ignored_points=int(meta["n_ignored"]), scenes=", ".join(meta["scene_names"]),
+                   seed=int(cfg.seed))
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "config": {"cutout_window_m": float(det.cutout_window_m), "cutout_points": int(det.cutout_points),
+                   "cutout_depth_m": float(det.cutout_depth_m), "channels": list(chans),
+                   "convs_per_block": int(convs_per_block), "memory_k": DEFAULT_MEMORY_K},
+        "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
+        "metrics": metrics,
+    }
+    return payload, history
+
+
+def save_checkpoint(payload: dict[str, Any], path: str | Path) -> None:
+    """Write a checkpoint atomically (temporary file in the same folder, then rename)."""
+    import torch
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

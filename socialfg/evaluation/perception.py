@@ -1,0 +1,90 @@
+"""Detection and tracking scores of the robot's perception (detector AP, Vanilla-MOT MOT metrics).
+
+The simulation calls ``on_frame`` with a :class:`PerceptionRecord` at every frame; a
+:class:`PerceptionLog` keeps them as flat arrays (cacheable as ``.npz``) and
+:func:`perception_scores` pools the logs of several robots.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from socialfg.detection.metrics import detection_scores
+from socialfg.evaluation.simulation import PerceptionRecord
+from socialfg.tracking.metrics import MotScorer
+
+ROBOT_ID_STRIDE = 10_000_000  # ids of different robots' runs never collide in one MOT accumulator
+
+
+@dataclass
+class PerceptionLog:
+    """Flat per-row arrays of a robot's perception records; ``*_f`` is the record index."""
+
+    frames: list[int] = field(default_factory=list)
+    gt: list[NDArray] = field(default_factory=list)  # rows (f, id, x, y, in_range, visible)
+    det: list[NDArray] = field(default_factory=list)  # rows (f, x, y, score)
+    trk: list[NDArray] = field(default_factory=list)  # rows (f, id, x, y)
+
+    def __call__(self, rec: PerceptionRecord) -> None:
+        f = len(self.frames)
+        self.frames.append(rec.frame)
+        n, m, k = len(rec.gt_id), len(rec.det_pos), len(rec.track_id)
+        self.gt.append(np.column_stack([np.full(n, f), rec.gt_id, rec.gt_pos, rec.in_range, rec.visible]))
+        self.det.append(np.column_stack([np.full(m, f), rec.det_pos.reshape(m, 2), rec.det_score]))
+        self.trk.append(np.column_stack([np.full(k, f), rec.track_id, rec.track_pos.reshape(k, 2)]))
+
+    def arrays(self) -> dict[str, NDArray]:
+        cat = lambda parts, w: np.concatenate(parts).reshape(-1, w) if parts else np.zeros((0, w))  # noqa: E731
+        return {"frames": np.asarray(self.frames, dtype=np.int64), "gt": cat(self.gt, 6),
+                "det": cat(self.det, 4), "trk": cat(self.trk, 4)}
+
+    def save(self, path: Path) -> None:
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(tmp, **self.arrays())
+        tmp.replace(path)
+
+    @staticmethod
+    def load(path: Path) -> "PerceptionLog":
+        with np.load(path) as z:
+            log = PerceptionLog()
+            log.frames = z["frames"].tolist()
+            log.gt, log.det, log.trk = [z["gt"]], [z["det"]], [z["trk"]]
+        return log
+
+
+def _split(rows: NDArray, n: int) -> list[NDArray]:
+    """Rows grouped by their record index 0..n-1 (rows are in record order)."""
+    idx = rows[:, 0].astype(np.int64) if len(rows) else np.zeros(0, np.int64)
+    cuts = np.searchsorted(idx, np.arange(1, n))
+    return np.split(rows, cuts)
+
+
+def perception_scores(logs: list[PerceptionLog], *, detector: str) -> dict[str, Any]:
+    """Pooled detection AP/F1 and MOT metrics over robots.
+
+    Detection: every frame's raw detections against the people visible in that scan (hit by at
+    least ``min_visible_rays`` rays). Tracking: the robot's believed agents (tracks) against all
+    people within sensor range (``tracking``: hidden ones included, a robot must not forget them)
+    and against the visible ones only (``tracking_visible``); 0.5 m Euclidean threshold.
+    """
+    det_frames = []
+    mot_all, mot_vis = MotScorer(), MotScorer()
+    for r, log in enumerate(logs):
+        a = log.arrays()
+        n = len(a["frames"])
+        off = r * ROBOT_ID_STRIDE
+        for gt, det, trk in zip(_split(a["gt"], n), _split(a["det"], n), _split(a["trk"], n)):
+            in_range, visible = gt[:, 4] > 0, gt[:, 5] > 0
+            det_frames.append((det[:, 1:3], det[:, 3], gt[visible, 2:4]))
+            gid = gt[:, 1].astype(np.int64) + off
+            tid = trk[:, 1].astype(np.int64) + off
+            mot_all.add_frame(gid[in_range], gt[in_range, 2:4], tid, trk[:, 2:4])
+            mot_vis.add_frame(gid[visible], gt[visible, 2:4], tid, trk[:, 2:4])
+    scores = detection_scores(det_frames) if det_frames else {"ap_0.3": 0.0, "ap_0.5": 0.0, "peak_f1": 0.0}
+    return {"detection": {"detector": detector, **scores},
+            "tracking": {"vanilla": mot_all.summary()},
+            "tracking_visible": {"vanilla": mot_vis.summary()}}
