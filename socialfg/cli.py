@@ -22,6 +22,7 @@ EPILOG = """examples:
   socialfg ties --data data/raw/UCY/zara01/annotation.vsp --out out/zara01-ties
   socialfg occlusion --data data/raw/HERMES/Corridor-2D/bo-360-090-090.txt --robots 5
   socialfg bench
+  socialfg train-detector --data data/raw/HERMES/Corridor-1D/uo-180-180-180.txt --out out/det.pt --scans 300 --epochs 1
 """
 
 
@@ -116,6 +117,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", type=int, default=10, help="robots drawn (seeded) among all people")
     p.add_argument("--frame-stride", type=int, default=4, help="use every N-th frame of each robot")
     p.add_argument("--out", type=Path, default=None, help="write occlusion.json here")
+
+    p = sub.add_parser("train-detector", formatter_class=_Formatter, help="train the learned LiDAR person detector",
+                       description="Simulates scans (noise and dropouts on) from the TRAINING split of each "
+                                   "dataset, trains the DR-SPAAM-style CNN on CPU and writes a checkpoint. "
+                                   "The shipped checkpoint was made with the defaults on the six HERMES runs, "
+                                   "ETH seq_eth and UCY zara01 (about 10 minutes on 2 cores).")
+    p.add_argument("--data", type=str, required=True, help="comma-separated trajectory files")
+    p.add_argument("--out", type=Path, required=True, help="checkpoint file to write (.pt)")
+    p.add_argument("--scans", type=int, default=None, help="training scans in all (config: detection.train_scans)")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (config: detection.train_epochs)")
+    p.add_argument("--config", type=Path, default=None, help="TOML config file")
+    p.add_argument("--seed", type=int, default=None, help="root random seed")
 
     p = sub.add_parser("bench", formatter_class=_Formatter, help="per-stage ms per frame at HERMES density",
                        description="Times every stage on frames with >= 30 people within 8 m of the robot "
@@ -391,6 +404,32 @@ def cmd_impute(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_detector(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from socialfg.config import merge_config
+    from socialfg.data import load_scene
+    from socialfg.detection.training import save_checkpoint, train_detector
+
+    cfg = _config(args)
+    over = {}
+    if args.scans is not None:
+        over["train_scans"] = args.scans
+    if args.epochs is not None:
+        over["train_epochs"] = args.epochs
+    if over:
+        cfg = merge_config(cfg, {"detection": over})
+    scenes = [load_scene(Path(p.strip()), cfg=cfg.data) for p in args.data.split(",") if p.strip()]
+    payload, history = train_detector(scenes, cfg=cfg, rng=np.random.default_rng(cfg.seed),
+                                      progress=_progress_factory(args.quiet))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(payload, args.out)
+    last = history[-1] if history else {}
+    print(f"wrote {args.out}; last epoch: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()
+                                                         if isinstance(v, float)))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     import json
 
@@ -423,7 +462,8 @@ def main(argv: list[str] | None = None) -> int:
     from socialfg.errors import InputError, SocialfgError
 
     handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "ties": cmd_ties,
-                "occlusion": cmd_occlusion, "impute": cmd_impute, "bench": cmd_bench}
+                "occlusion": cmd_occlusion, "impute": cmd_impute, "bench": cmd_bench,
+                "train-detector": cmd_train_detector}
     try:
         return handlers[args.command](args)
     except InputError as exc:

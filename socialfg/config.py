@@ -45,11 +45,11 @@ class SensingConfig:
 
 @dataclass(frozen=True)
 class DetectionConfig:
-    detector: str = "oracle"  # "oracle" (reads ground truth), "geometric", "learned"
+    detector: str = "learned"  # "learned" (DR-SPAAM-style), "geometric", "oracle" (reads ground truth)
     min_visible_rays: int = 3  # a person is "visible" (detectable) when hit by this many rays
     pos_noise_std_m: float = 0.05  # oracle only
     vel_noise_std_mps: float = 0.1  # oracle only
-    nms_radius_m: float = 0.5  # non-maximum suppression (geometric and learned)
+    nms_radius_m: float = 0.5  # non-maximum suppression of the geometric detector (issue: 0.5 m)
     score_threshold: float = 0.5  # detections below this score are dropped before tracking
     # geometric: range-jump segmentation, circle fitting, leg pairing
     jump_base_m: float = 0.1  # segment break when |r_i - r_{i+1}| > jump_base_m + jump_rel * r
@@ -64,7 +64,8 @@ class DetectionConfig:
     cutout_depth_m: float = 1.0
     use_memory: bool = False  # spatial-attention memory over past scans (DR-SPAAM)
     memory_alpha: float = 0.5
-    vote_radius_m: float = 0.3
+    vote_radius_m: float = 0.2  # learned: votes gathered within this radius (0.3: AP@0.5 0.81)
+    learned_nms_radius_m: float = 0.3  # learned: NMS radius (0.5 m merges neighbours in dense crowds)
     # train-detector
     train_scans: int = 4000
     train_epochs: int = 8
@@ -77,12 +78,12 @@ class DetectionConfig:
 @dataclass(frozen=True)
 class TrackingConfig:
     motion_model: str = "ca"  # constant acceleration (the paper's tracker)
-    accel_noise_std: float = 1.0  # m/s^3 jerk noise (CA) driving the process noise
-    meas_noise_std_m: float = 0.08
+    accel_noise_std: float = 0.2  # sqrt of the spectral density: jerk (CA, m/s^3) or acceleration (CV)
+    meas_noise_std_m: float = 0.15  # tuned on HERMES training robots with the learned detector
     gate: str = "mahalanobis"  # "mahalanobis" (chi-square) or "distance"
     gate_chi2: float = 9.21  # 99 % for 2 dof
     gate_distance_m: float = 0.8
-    birth_hits: int = 3  # confirmed after this many hits
+    birth_hits: int = 2  # confirmed after this many hits
     birth_window: int = 5  # ... within this many frames
     max_coast_s: float = 1.5  # delete after this long unassigned
     max_coast_in_view_s: float = 0.5  # ... or this long while it should be visible

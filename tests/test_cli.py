@@ -116,3 +116,19 @@ def test_ties_occlusion_impute_commands(tmp_path, repo_root):
     r = run_cli("impute", "--data", HERMES, "--robot-id", "30", "--frame", "1", "--ties", str(out / "model.npz"),
                 "--out", str(tmp_path / "imp2"), cwd=repo_root)
     assert r.returncode == 2 and "--frame 1" in r.stderr
+
+
+@pytest.mark.slow
+def test_train_detector_tiny_run_and_bad_checkpoint(tmp_path, repo_root):
+    ckpt = tmp_path / "det.pt"
+    r = run_cli("-q", "train-detector", "--data", HERMES, "--out", str(ckpt), "--scans", "40", "--epochs", "1",
+                cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert ckpt.stat().st_size > 10_000
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"definitely not a checkpoint")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[detection]\ncheckpoint = "{bad}"\n')
+    r = run_cli("evaluate", "--data", HERMES, "--config", str(cfg), "--robots", "1", "--max-frames", "2",
+                "--out", str(tmp_path / "o"), cwd=repo_root)
+    assert r.returncode == 2 and "bad.pt" in r.stderr and "Traceback" not in r.stderr, r.stderr

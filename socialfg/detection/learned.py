@@ -9,7 +9,7 @@ learning-based person detector that detects persons (legs) in 2D range data sequ
 3. optionally (``use_memory``) a simplified spatial-attention memory blends each point's features
    with those of the previous scan (:func:`attend_memory`);
 4. points with probability >= ``0.5 * score_threshold`` vote for a centre; votes are clustered
-   greedily within ``vote_radius_m``; clusters are suppressed at ``nms_radius_m``.
+   greedily within ``vote_radius_m``; clusters are suppressed at ``learned_nms_radius_m``.
 
 This is the only socialfg module that imports torch; the package must export it lazily.
 The detector never reads ``Scan.hit_agent`` (ground truth).
@@ -142,9 +142,10 @@ def cluster_votes(centres: NDArray, prob: NDArray, *, radius_m: float) -> tuple[
     """Greedy vote clustering: take the most probable remaining vote, gather the remaining votes
     within ``radius_m`` of it, output their probability-weighted mean; repeat.
 
-    Choice: the cluster's score is the *mean* probability of its members (its max over-rates a lone
-    confident point on clutter; the mean rewards agreement, measured better for AP on the validation
-    scenes). The loop runs once per cluster (people), not per point.
+    Choice: the cluster's score is the *mean* probability of its members, so it stays a
+    probability and ``score_threshold`` keeps its meaning (the max over-rates one confident point on
+    clutter; a vote count, min(1, sum / 6), measured ~0.01 AP higher on HERMES but is no
+    probability). The loop runs once per cluster (people), not per point.
 
     Args:
         centres: (V, 2) float64 voted centres, metres.
@@ -222,7 +223,7 @@ class LearnedDetector:
     Args:
         cfg: detection config; ``cfg.checkpoint`` ("" = the shipped
             ``socialfg/detection/checkpoints/drspaam_small.pt``), the cutout settings (must match the
-            checkpoint's), ``use_memory``, ``memory_alpha``, ``vote_radius_m``, ``nms_radius_m``,
+            checkpoint's), ``use_memory``, ``memory_alpha``, ``vote_radius_m``, ``learned_nms_radius_m``,
             ``score_threshold``.
         checkpoint: overrides ``cfg.checkpoint`` when given.
 
@@ -299,7 +300,7 @@ class LearnedDetector:
         vote = prob >= 0.5 * c.score_threshold
         pos, score, _ = cluster_votes(centre[vote], prob[vote], radius_m=c.vote_radius_m)
         if len(pos):
-            keep = np.sort(nms(pos, score, radius_m=c.nms_radius_m))
+            keep = np.sort(nms(pos, score, radius_m=c.learned_nms_radius_m))
             pos, score = pos[keep], score[keep]
         x, y, th = scan.pose
         ct, st = math.cos(th), math.sin(th)

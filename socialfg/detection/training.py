@@ -324,6 +324,7 @@ def save_checkpoint(payload: dict[str, Any], path: str | Path) -> None:
     os.close(fd)
     try:
         torch.save(payload, tmp)
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a shipped checkpoint must be world-readable
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

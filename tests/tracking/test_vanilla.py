@@ -9,7 +9,7 @@ from socialfg.errors import InputError
 from socialfg.tracking import MotScorer, Tracker, VanillaMOT
 from socialfg.types import TrackStatus
 
-CFG = TrackingConfig()
+CFG = TrackingConfig(birth_hits=3)  # the tests count frames from a 3-hit birth
 
 
 def tracker(**changes) -> VanillaMOT:
@@ -21,7 +21,7 @@ def test_is_a_tracker():
 
 
 def test_birth_after_n_hits_within_the_window(make_detections):
-    trk = tracker()  # birth_hits 3 within birth_window 5
+    trk = tracker(birth_hits=3)  # 3 hits within birth_window 5
     out = [trk.step(make_detections(0.1 * k, [[1.0, 2.0]]), t=0.1 * k) for k in range(4)]
     assert [len(o) for o in out] == [0, 0, 1, 1]
     assert out[2].track_id.tolist() == [1] and out[2].hits.tolist() == [3]
@@ -29,14 +29,14 @@ def test_birth_after_n_hits_within_the_window(make_detections):
     assert out[2].cov.shape == (1, 4, 4)
 
     # hits at frames 0, 2, 4: confirmed on frame 4 (3 hits in 5 frames)
-    trk = tracker()
+    trk = tracker(birth_hits=3)
     seen = {0, 2, 4}
     lens = [len(trk.step(make_detections(0.1 * k, [[1.0, 2.0]] if k in seen else []), t=0.1 * k))
             for k in range(5)]
     assert lens == [0, 0, 0, 0, 1]
 
     # hits at frames 0, 3: only 2 hits in the window, deleted at frame 4; frame 5 births anew
-    trk = tracker()
+    trk = tracker(birth_hits=3)
     for k in range(7):
         dets = make_detections(0.1 * k, [[1.0, 2.0]] if k in (0, 3, 5) else [])
         assert len(trk.step(dets, t=0.1 * k)) == 0
