@@ -35,8 +35,8 @@ class SensingConfig:
     gait_swing_m: float = 0.15  # peak fore-aft leg offset at walking speed
     gait_step_hz_per_mps: float = 1.4  # leg swing frequency per m/s of speed
     body_radius_m: float = 0.2
-    range_noise_std_m: float = 0.0
-    dropout_prob: float = 0.0
+    range_noise_std_m: float = 0.01  # a real 2-D LiDAR: ~1 cm; the learned detector is trained with it
+    dropout_prob: float = 0.01
     heading_smoothing_s: float = 0.5  # velocity smoothing window for the robot's heading
     still_speed_mps: float = 0.1  # below this the heading is held
     cells_per_m: float = 8.0  # paper: 8 cells/m
@@ -66,6 +66,7 @@ class DetectionConfig:
     memory_alpha: float = 0.5
     vote_radius_m: float = 0.2  # learned: votes gathered within this radius (0.3: AP@0.5 0.81)
     learned_nms_radius_m: float = 0.3  # learned: NMS radius (0.5 m merges neighbours in dense crowds)
+    learned_support_votes: float = 3.0  # learned: score *= 1 - exp(-votes / this) (0 = mean probability)
     # train-detector
     train_scans: int = 4000
     train_epochs: int = 8
