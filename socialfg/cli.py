@@ -227,12 +227,16 @@ def cmd_evaluate(args: argparse.Namespace, *, demo: bool = False) -> int:
     write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg)})
     write_json(out / "summary.json", res.summary)
     write_rows_parquet(out / "frames.parquet", res.rows)
+    from socialfg.evaluation.perception import write_track_files
+
+    write_track_files(res.perception, out)
     if res.model is not None:
         res.model.save(out / "model.npz")
     if demo or not getattr(args, "no_figures", False):
         _write_figures(out, res, scene)
     _print_table(res.summary)
-    print(f"wrote {out}/summary.json, frames.parquet, config.json" + (", report.png" if res.example else ""))
+    print(f"wrote {out}/summary.json, frames.parquet, tracks.parquet, tracks/, config.json"
+          + (", report.png" if res.example else ""))
     return 0
 
 

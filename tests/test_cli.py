@@ -84,6 +84,14 @@ def test_evaluate_end_to_end(tmp_path, repo_root):
     assert n_ties == 3 * s["n_frames"]
     assert json.loads((out / "config.json").read_text())["seed"] == 1
     assert (out / "report.png").stat().st_size > 10_000
+    for key in ["detection", "tracking", "tracking_visible"]:
+        assert key in s
+    assert set(s["detection"]) == {"detector", "ap_0.3", "ap_0.5", "peak_f1"} and s["detection"]["detector"] == "learned"
+    assert set(s["tracking"]["vanilla"]) == {"mota", "motp", "idf1", "id_switches"}
+    mot = (out / "tracks" / f"robot_{s['robots'][0]}.txt").read_text().splitlines()
+    assert mot and all(len(line.split(",")) == 10 for line in mot)
+    assert pq.read_table(out / "tracks.parquet").num_rows == sum(
+        len((out / "tracks" / f"robot_{r}.txt").read_text().splitlines()) for r in s["robots"])
     # A rerun resumes from the cache and gives the same numbers.
     r2 = run_cli("-q", "evaluate", "--data", HERMES, "--robots", "2", "--max-frames", "6", "--hypotheses", "3",
                  "--seed", "1", "--out", str(out), cwd=repo_root)

@@ -27,7 +27,7 @@ class PerceptionLog:
     frames: list[int] = field(default_factory=list)
     gt: list[NDArray] = field(default_factory=list)  # rows (f, id, x, y, in_range, visible)
     det: list[NDArray] = field(default_factory=list)  # rows (f, x, y, score)
-    trk: list[NDArray] = field(default_factory=list)  # rows (f, id, x, y)
+    trk: list[NDArray] = field(default_factory=list)  # rows (f, id, x, y, score)
 
     def __call__(self, rec: PerceptionRecord) -> None:
         f = len(self.frames)
@@ -35,12 +35,13 @@ class PerceptionLog:
         n, m, k = len(rec.gt_id), len(rec.det_pos), len(rec.track_id)
         self.gt.append(np.column_stack([np.full(n, f), rec.gt_id, rec.gt_pos, rec.in_range, rec.visible]))
         self.det.append(np.column_stack([np.full(m, f), rec.det_pos.reshape(m, 2), rec.det_score]))
-        self.trk.append(np.column_stack([np.full(k, f), rec.track_id, rec.track_pos.reshape(k, 2)]))
+        self.trk.append(np.column_stack([np.full(k, f), rec.track_id, rec.track_pos.reshape(k, 2),
+                                         rec.track_score]))
 
     def arrays(self) -> dict[str, NDArray]:
         cat = lambda parts, w: np.concatenate(parts).reshape(-1, w) if parts else np.zeros((0, w))  # noqa: E731
         return {"frames": np.asarray(self.frames, dtype=np.int64), "gt": cat(self.gt, 6),
-                "det": cat(self.det, 4), "trk": cat(self.trk, 4)}
+                "det": cat(self.det, 4), "trk": cat(self.trk, 5)}
 
     def save(self, path: Path) -> None:
         tmp = path.with_name(path.name + ".tmp.npz")
@@ -54,6 +55,40 @@ class PerceptionLog:
             log.frames = z["frames"].tolist()
             log.gt, log.det, log.trk = [z["gt"]], [z["det"]], [z["trk"]]
         return log
+
+
+def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path) -> None:
+    """The robot's tracks per run: ``tracks/robot_<id>.txt`` (MOTChallenge style) and ``tracks.parquet``.
+
+    MOT text rows: ``frame,id,bb_left,bb_top,bb_width,bb_height,conf,x,y,z`` with a 0.5 m box around
+    the world position (metres), conf 1 = confirmed, 0.5 = coasting, z = -1.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    out_dir = Path(out_dir)
+    (out_dir / "tracks").mkdir(parents=True, exist_ok=True)
+    cols: dict[str, list] = {"robot": [], "frame": [], "track_id": [], "x": [], "y": [], "conf": []}
+    for robot, log in logs.items():
+        a = log.arrays()
+        frames = np.asarray(a["frames"])
+        trk = a["trk"]
+        fr = frames[trk[:, 0].astype(np.int64)] if len(trk) else np.zeros(0, np.int64)
+        lines = [f"{int(f)},{int(i)},{x - 0.25:.6f},{y - 0.25:.6f},0.5,0.5,{c:g},{x:.6f},{y:.6f},-1"
+                 for f, i, x, y, c in zip(fr, trk[:, 1], trk[:, 2], trk[:, 3], trk[:, 4])]
+        path = out_dir / "tracks" / f"robot_{robot}.txt"
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text("\n".join(lines) + ("\n" if lines else ""))
+        tmp.replace(path)
+        cols["robot"] += [robot] * len(fr)
+        cols["frame"] += fr.tolist()
+        cols["track_id"] += trk[:, 1].astype(np.int64).tolist()
+        cols["x"] += trk[:, 2].tolist()
+        cols["y"] += trk[:, 3].tolist()
+        cols["conf"] += trk[:, 4].tolist()
+    tmp = out_dir / ".tracks.parquet.tmp"
+    pq.write_table(pa.table(cols), tmp)
+    tmp.replace(out_dir / "tracks.parquet")
 
 
 def _split(rows: NDArray, n: int) -> list[NDArray]:

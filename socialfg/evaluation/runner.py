@@ -70,6 +70,7 @@ class EvaluationResult:
     example: Example | None = None
     model: SocialModel | None = None
     per_robot: list[dict[str, Any]] = field(default_factory=list)
+    perception: dict[int, PerceptionLog] = field(default_factory=dict)
 
 
 def eligible_robots(test: Trajectories, *, min_duration_s: float) -> NDArray:
@@ -164,8 +165,11 @@ def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibra
                            target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
 
 
+CACHE_VERSION = 2  # bump when the cached per-robot files change layout
+
+
 def _config_hash(cfg: Config, extra: dict[str, Any]) -> str:
-    blob = json.dumps({"cfg": to_dict(cfg), **extra}, sort_keys=True, default=str)
+    blob = json.dumps({"cfg": to_dict(cfg), "cache_version": CACHE_VERSION, **extra}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -365,4 +369,4 @@ def evaluate(
                                   "label_radius_m": model.calibration.label_radius_m}},
         "per_robot": per_robot,
     }
-    return EvaluationResult(summary, rows, best, model, per_robot)
+    return EvaluationResult(summary, rows, best, model, per_robot, dict(zip(robots, logs)))

@@ -108,7 +108,8 @@ class PerceptionRecord:
         gt_id, gt_pos: (P,), (P, 2) everybody but the robot.
         in_range: (P,) bool within the LiDAR range; visible: (P,) bool hit by >= min_visible_rays rays.
         det_pos, det_score: (M, 2), (M,) the detector's raw output.
-        track_id, track_pos: (K,), (K, 2) what the robot believes (tracks, or oracle detections).
+        track_id, track_pos, track_score: (K,), (K, 2), (K,) what the robot believes (tracks, or
+            oracle detections); score 1 = confirmed, 0.5 = coasting.
     """
 
     frame: int
@@ -120,6 +121,7 @@ class PerceptionRecord:
     det_score: NDArray
     track_id: NDArray
     track_pos: NDArray
+    track_score: NDArray
 
 
 def tracks_as_detections(tracks: Tracks) -> Detections:
@@ -209,7 +211,7 @@ def robot_frames(
         if on_frame is not None:
             in_range = np.linalg.norm(pos - path.pos[k], axis=1) <= cfg.sensing.range_max_m
             on_frame(PerceptionRecord(int(frame), ids, pos, in_range, n_hit >= cfg.detection.min_visible_rays,
-                                      raw.pos, raw.score, believed.track_id, believed.pos))
+                                      raw.pos, raw.score, believed.track_id, believed.pos, believed.score))
         if not want:
             continue
         pos_w, head_w = _history_window(history, believed.track_id, still_speed_mps=cfg.ties.still_speed_mps)
