@@ -197,10 +197,9 @@ def robot_frames(
             believed = raw
             t2 = t2t = time.perf_counter()
         else:
-            raw = detector.detect(scan)
-            raw = _above(raw, cfg.detection.score_threshold)
+            raw = detector.detect(scan)  # all scores: the detection metrics sweep the threshold
             t2 = time.perf_counter()
-            tracks = tracker.step(raw, t=t, blind=blind)
+            tracks = tracker.step(_above(raw, cfg.detection.score_threshold), t=t, blind=blind)
             believed = tracks_as_detections(tracks)
             t2t = time.perf_counter()
         history.append(believed)
