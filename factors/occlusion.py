@@ -66,6 +66,9 @@ class OcclusionSurface:
         self.x_range = (float(xs[0]), float(xs[-1]))
         self.y_range = (float(ys[0]), float(ys[-1]))
         self._spline = RectBivariateSpline(xs, ys, dist.T, kx=3, ky=3, s=0)  # [ix, iy]
+        # derivative splines, built once: ev(..., dx=1) would rebuild them at every call (~40 us)
+        self._spline_dx = self._spline.partial_derivative(1, 0)
+        self._spline_dy = self._spline.partial_derivative(0, 1)
         logger.debug("OcclusionSurface: %d x %d cells, %.0f %% unseen, max d %.2f m", grid.shape[0],
                      grid.shape[1], 100.0 * unseen.mean(), float(dist.max()))
 
@@ -92,8 +95,8 @@ class OcclusionSurface:
         x, y = float(u[0]), float(u[1])
         if not (self.x_range[0] < x < self.x_range[1] and self.y_range[0] < y < self.y_range[1]):
             return 0.0, np.zeros(2)
-        sp = self._spline
-        return float(sp.ev(x, y)), np.array([float(sp.ev(x, y, dx=1)), float(sp.ev(x, y, dy=1))])
+        grad = np.array([float(self._spline_dx(x, y, grid=False)), float(self._spline_dy(x, y, grid=False))])
+        return float(self._spline.ev(x, y)), grad
 
 
 def occlusion_residual(surface: OcclusionSurface, u: NDArray, *, sigma_m: float = 1.0

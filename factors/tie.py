@@ -164,6 +164,9 @@ class TieSurface:
         log_f = self._log_f0 - (gx * gx + gy * gy) * self._inv_two_sig2
         lg = np.log1p(p * np.exp(-log_f))
         self._spline = RectBivariateSpline(nodes, nodes, lg, kx=3, ky=3, s=0)
+        # derivative splines, built once: ev(..., dx=1) would rebuild them at every call (~40 us)
+        self._spline_dx = self._spline.partial_derivative(1, 0)
+        self._spline_dy = self._spline.partial_derivative(0, 1)
         # c0 = max log(p + f), on a raster twice as fine (the spline may peak between nodes)
         fine = np.arange(-2 * n, 2 * n + 1) * (h / 2)
         fx, fy = np.meshgrid(fine, fine, indexing="ij")
@@ -200,10 +203,9 @@ class TieSurface:
         gx = 2.0 * x * self._inv_two_sig2
         gy = 2.0 * y * self._inv_two_sig2
         if abs(x) < self.half_width_m and abs(y) < self.half_width_m:
-            sp = self._spline
-            e -= float(sp.ev(x, y))
-            gx -= float(sp.ev(x, y, dx=1))
-            gy -= float(sp.ev(x, y, dy=1))
+            e -= float(self._spline.ev(x, y))
+            gx -= float(self._spline_dx(x, y, grid=False))
+            gy -= float(self._spline_dy(x, y, grid=False))
         return e, np.array([gx, gy])
 
 
@@ -322,7 +324,7 @@ class Mixture:
 
 
 def fit_tie_mixture(delta: NDArray, *, k: int, rng: np.random.Generator, max_iter: int = 200,
-                    tol: float = 1e-8, reg_m2: float = 1e-4) -> Mixture:
+                    tol: float = 1e-7, reg_m2: float = 1e-4) -> Mixture:
     r"""Gaussian mixture of tie samples by expectation-maximisation.
 
     Initialisation: k-means++ seeding of the means from ``rng`` (so well-separated clusters each
@@ -366,6 +368,7 @@ def fit_tie_mixture(delta: NDArray, *, k: int, rng: np.random.Generator, max_ite
     covs = np.repeat(cov0[None], k, axis=0)
     weights = np.full(k, 1.0 / k)
     prev = -np.inf
+    gain = np.inf
     for it in range(max_iter):
         # E-step (log-sum-exp)
         logp = Mixture(weights, means, covs).log_pdf(x)  # (N, K)
@@ -373,7 +376,8 @@ def fit_tie_mixture(delta: NDArray, *, k: int, rng: np.random.Generator, max_ite
         ll_rows = m[:, 0] + np.log(np.sum(np.exp(logp - m), axis=1))
         ll = float(ll_rows.mean())
         resp = np.exp(logp - ll_rows[:, None])
-        if ll - prev < tol:
+        gain = ll - prev
+        if gain < tol:
             break
         prev = ll
         # M-step
@@ -388,7 +392,7 @@ def fit_tie_mixture(delta: NDArray, *, k: int, rng: np.random.Generator, max_ite
         d = x[:, None, :] - means[None]  # (N, K, 2)
         covs = np.einsum("nk,nka,nkb->kab", resp, d, d) / nk[:, None, None] + reg
     else:
-        logger.warning("fit_tie_mixture: EM stopped after %d iterations (delta ll %.2e)", max_iter, ll - prev)
+        logger.info("fit_tie_mixture: EM stopped after %d iterations (last gain %.2e nats)", max_iter, gain)
     logger.debug("fit_tie_mixture: K=%d, N=%d, %d iterations, mean ll %.4f", k, n, it + 1, ll)
     return Mixture(weights, means, covs)
 
@@ -422,19 +426,18 @@ def mixture_tie_residual(mixture: Mixture, xi: NDArray, vi: NDArray, xj: NDArray
         r: (3,) float64; J_xi, J_vi, J_xj: (3, 2) float64.
     """
     delta, d_xi, d_vi, d_xj = agent_frame_tie(xi, vi, xj, eps_mps=eps_mps)
-    z = np.einsum("kab,kb->ka", mixture.whiten, delta[None, :] - mixture.means)
-    score = -0.5 * np.sum(z * z, axis=1) - mixture.gamma
+    z = np.matmul(mixture.whiten, (delta - mixture.means)[:, :, None])[:, :, 0]  # (K, 2)
+    score = -0.5 * (z[:, 0] ** 2 + z[:, 1] ** 2) - mixture.gamma
     ks = int(np.argmax(score))
     r = np.empty(3)
     r[:2] = z[ks]
     r[2] = math.sqrt(2.0 * max(mixture.gamma[ks] - mixture.gamma.min(), 0.0))
     w = mixture.whiten[ks]
-    def jac(d: NDArray) -> NDArray:
-        out = np.zeros((3, 2))
-        out[:2] = w @ d
-        return out
-
-    return r, jac(d_xi), jac(d_vi), jac(d_xj)
+    j_xj = np.zeros((3, 2))
+    j_xj[:2] = w @ d_xj
+    j_vi = np.zeros((3, 2))
+    j_vi[:2] = w @ d_vi
+    return r, -j_xj, j_vi, j_xj  # d delta / d xi = -d delta / d xj
 
 
 def _mixture_error(mixture: Mixture, eps_mps: float, this: gtsam.CustomFactor, values: gtsam.Values,

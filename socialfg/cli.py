@@ -463,6 +463,11 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if args.command == "bench" and argv is None:
         _single_thread_env()
+    if args.command != "train-detector":
+        # Small per-frame arrays and a small CNN: threads only add contention (measured 3.7 min vs
+        # 0.5 min for the demo with a second process running). Set before numpy/torch load.
+        for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(k, "1")
     from socialfg.errors import InputError, SocialfgError
 
     handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "ties": cmd_ties,

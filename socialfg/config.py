@@ -7,6 +7,7 @@ rejects unknown keys (naming the nearest valid one), wrong types and out-of-rang
 from __future__ import annotations
 
 import dataclasses
+import math
 import difflib
 import tomllib
 from dataclasses import dataclass, field, fields
@@ -143,6 +144,36 @@ class EvaluationConfig:
     methods: tuple[str, ...] = ("vanilla", "ties")
 
 
+GRAPH_ROBUST_CHOICES = ("huber", "cauchy", "none")
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    window_s: float = 1.0  # sliding window over the last T frames (issue: about 1 s)
+    detection_sigma_m: float = 0.15  # isotropic position noise of one detection (= tracking.meas_noise_std_m)
+    robust: str = "huber"  # m-estimator on detections: "huber", "cauchy" or "none" (plain Gaussian, ablation)
+    robust_k: float = 1.345  # m-estimator threshold in sigmas (Huber 95 % efficiency; Cauchy's is 2.3849)
+    motion_qc: float = 0.5  # WNOA power spectral density of the acceleration, m^2/s^3 per axis
+    tie_floor_sigma_m: float = 2.0  # broad Gaussian floor under the tie factor, metres
+    lm_max_iter: int = 20  # Levenberg-Marquardt outer iterations (linearisations)
+    lm_lambda0: float = 1e-3  # initial damping
+    lm_tol: float = 1e-6  # stop when the relative error decrease falls below this
+
+    def __post_init__(self) -> None:
+        if self.robust not in GRAPH_ROBUST_CHOICES:
+            raise ConfigError(f"config key 'graph.robust': expected one of {GRAPH_ROBUST_CHOICES}, found {self.robust!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "robust":
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigError(f"config key 'graph.{f.name}': expected a finite number, found {value!r}")
+            if not value > 0:
+                raise ConfigError(f"config key 'graph.{f.name}': expected > 0, found {value!r}")
+        if not isinstance(self.lm_max_iter, int):
+            raise ConfigError(f"config key 'graph.lm_max_iter': expected an integer, found {self.lm_max_iter!r}")
+
+
 @dataclass(frozen=True)
 class Config:
     data: DataConfig = field(default_factory=DataConfig)
@@ -153,6 +184,7 @@ class Config:
     communities: CommunityConfig = field(default_factory=CommunityConfig)
     imputation: ImputationConfig = field(default_factory=ImputationConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
     seed: int = 0
 
 
@@ -162,6 +194,7 @@ _CHOICES = {
     "tracking.motion_model": ("ca", "cv"),
     "tracking.gate": ("mahalanobis", "distance"),
     "imputation.calibration_target": ("kernel", "disk"),
+    "graph.robust": GRAPH_ROBUST_CHOICES,
 }
 _POSITIVE = {
     "sensing.n_rays", "sensing.fov_deg", "sensing.range_max_m", "sensing.leg_radius_m",

@@ -39,6 +39,7 @@ logger = logging.getLogger(__name__)
 
 LAMBDA_FACTOR = 10.0
 LAMBDA_MIN = 1e-12  # keeps lambda / 10 from underflowing to a singular solve
+ABSOLUTE_DECREASE_TOL = 1e-12  # gtsam's absoluteErrorTol: below this a decrease is rounding noise
 LAMBDA_MAX = 1e5  # gtsam's lambdaUpperBound: beyond it the step is ~ gradient / lambda, nothing left to gain
 
 
@@ -52,8 +53,9 @@ class LmResult:
             (``graph.error``), dimensionless.
         iterations: outer iterations run (linearisations), at most ``cfg.lm_max_iter``.
         converged: a stopping test held before ``lm_max_iter``: relative error decrease below
-            ``cfg.lm_tol``, zero error, or no step decreased the error even at the largest damping
-            (a minimum to numerical precision).
+            ``cfg.lm_tol``, absolute decrease below ``ABSOLUTE_DECREASE_TOL`` (a zero-residual
+            problem at rounding level), zero error, or no step decreased the error even at the
+            largest damping ``LAMBDA_MAX`` (a minimum to numerical precision).
     """
 
     values: gtsam.Values
@@ -127,13 +129,13 @@ def levenberg_marquardt(
     if not math.isfinite(error):
         raise ConvergenceError(f"levenberg_marquardt: initial error is {error} (non-finite residual or Jacobian)")
     if not keys or error == 0.0:
-        return LmResult(values=values, error=error, iterations=0, converged=True)
+        return LmResult(values=gtsam.Values(values), error=error, iterations=0, converged=True)
     if ordering is None:
         ordering = graph.orderingCOLAMD()
     all_dims = initial.dims()
     damping = _Damping({k: all_dims[k] for k in keys})
 
-    lam = cfg.lm_lambda0
+    lam = min(cfg.lm_lambda0, LAMBDA_MAX)
     converged = False
     iteration = 0
     while iteration < cfg.lm_max_iter:
@@ -161,11 +163,12 @@ def levenberg_marquardt(
             logger.debug("LM: no step decreases the error %.6g up to lambda %g; stopping", error, LAMBDA_MAX)
             converged = True
             break
-        relative = (error - trial_error) / error
+        decrease = error - trial_error
+        relative = decrease / error
         values, error = trial, trial_error
         lam = max(lam / LAMBDA_FACTOR, LAMBDA_MIN)
         logger.debug("LM iteration %d: error %.9g, lambda %g", iteration, error, lam)
-        if error == 0.0 or relative < cfg.lm_tol:
+        if error == 0.0 or relative < cfg.lm_tol or decrease < ABSOLUTE_DECREASE_TOL:
             converged = True
             break
     if not converged:
