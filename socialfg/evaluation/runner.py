@@ -3,6 +3,8 @@
 Methods (paper §Baselines, §Performance Evaluation):
 - ``vanilla``: occupancy of the detections alone (no assumption about occluded people).
 - ``ties``: detections plus the virtual agents of each hypothesis of Algorithm 1.
+- ``fg``: the tracks smoothed over the window in a GTSAM graph with their ties, plus each
+  hypothesis' virtual agents re-optimised with tie and occlusion factors (``socialfg.graph``).
 Ground truth enters only here, for scoring (and, on the *training* split, to fit the calibration).
 """
 from __future__ import annotations
@@ -40,7 +42,7 @@ from socialfg.types import Calibration, Hypothesis, OccupancyGrid, Scene, Social
 
 log = logging.getLogger(__name__)
 
-METHODS = ("vanilla", "ties")
+METHODS = ("vanilla", "ties", "fg")
 DENSITY_RADIUS_M = 3.0  # crowd density = people per m^2 within this radius of the robot
 
 # progress(stage, total) -> advance(n): the CLI passes tqdm bars, the library stays silent.
@@ -189,6 +191,12 @@ def evaluate_robot(
     imp_rngs = iter(r_imp.spawn(max(1, len(frames))))
     sigma = cfg.evaluation.kernel_sigma_m
     plog = PerceptionLog()
+    surfaces = None
+    if "fg" in methods:
+        from socialfg.factors import TieSurface
+        from socialfg.graph.build import TieSurfaces
+
+        surfaces = TieSurfaces(TieSurface(model.ties, "strong"), TieSurface(model.ties, "absent"))
     for obs in robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
                             on_frame=plog):
         times = dict(obs.timing_ms)
@@ -212,7 +220,7 @@ def evaluate_robot(
             rows.append(dict(base, method="vanilla", h=0, mse=occupancy_mse(pi, pi_det),
                              mse_unseen=occupancy_mse(pi, pi_det, mask=unseen),
                              n_virtual=0, n_matched=m, n_hidden=nh, n_virtual_nav=nv))
-        if "ties" in methods:
+        if "ties" in methods or "fg" in methods:
             t1 = time.perf_counter()
             comm = build_communities(det.pos, det.vel, obs.strong, grid, cfg=cfg.communities)
             t2 = time.perf_counter()
@@ -222,7 +230,7 @@ def evaluate_robot(
             t3 = time.perf_counter()
             times["communities"] = 1e3 * (t2 - t1)
             times["imputation"] = 1e3 * (t3 - t2)
-            for hyp in hyps:
+            for hyp in (hyps if "ties" in methods else []):
                 pts = np.concatenate([det.pos, hyp.pos]) if len(hyp) else det.pos
                 pi_h = occupancy_kde(pts, grid, sigma_m=sigma)
                 m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], hyp.pos, robot_pos=obs.robot_pos,
@@ -231,11 +239,27 @@ def evaluate_robot(
                 rows.append(dict(base, method="ties", h=hyp.h, mse=occupancy_mse(pi, pi_h),
                                  mse_unseen=occupancy_mse(pi, pi_h, mask=unseen),
                                  n_virtual=len(hyp), n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+            if "fg" in methods:
+                from socialfg.graph.hypotheses import refine_frame
+
+                t4 = time.perf_counter()
+                ref = refine_frame(obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
+                                   r_max_m=cfg.ties.r_max_m, covariances=False)
+                times["graph"] = 1e3 * (time.perf_counter() - t4)
+                for hyp in ref.hypotheses:
+                    pts = np.concatenate([ref.agent_pos, hyp.pos]) if len(hyp) else ref.agent_pos
+                    pi_h = occupancy_kde(pts, grid, sigma_m=sigma)
+                    m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], hyp.pos, robot_pos=obs.robot_pos,
+                                                    r_nav_m=cfg.imputation.r_nav_m,
+                                                    radius_m=cfg.evaluation.match_radius_m)
+                    rows.append(dict(base, method="fg", h=hyp.h, mse=occupancy_mse(pi, pi_h),
+                                     mse_unseen=occupancy_mse(pi, pi_h, mask=unseen),
+                                     n_virtual=len(hyp), n_matched=m, n_hidden=nh, n_virtual_nav=nv))
             n_hid = int((hidden & in_range).sum())
             if best is None or n_hid > best.n_hidden:
                 best = Example(robot_id, obs, occ, hyps, hidden, n_hid)
         times["evaluation"] = 1e3 * (time.perf_counter() - t0) - times.get("imputation", 0.0) - times.get(
-            "communities", 0.0)
+            "communities", 0.0) - times.get("graph", 0.0)
         times["total"] = sum(times.values())
         for k, v in times.items():
             timing.setdefault(k, []).append(v)
@@ -306,7 +330,7 @@ def evaluate(
         raise InputError(f"{scene.path}: too few frames for a {cfg.data.train_fraction:.0%} train split")
     split_frame = int(test.frame.min())
     robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
-    if model is None and "ties" in methods:
+    if model is None and ("ties" in methods or "fg" in methods):
         model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress)
     elif model is None:
         model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())

@@ -46,6 +46,7 @@ class FrameObservation:
         detections: what the robot believes: confirmed and coasting tracks (velocities from the
             tracker), or the oracle's detections with their true identities.
         raw_detections: the detector's output on this scan (before tracking).
+        history: the believed agents over the last t_c seconds, oldest first (the last is now).
         visible_frac, n_subtended: (P,) per ground-truth person (occlusion severity).
         tie, strong: (M, M) bool tie classes between the detections (from their history).
         timing_ms: per-stage wall time of this frame.
@@ -66,6 +67,7 @@ class FrameObservation:
     tie: NDArray
     strong: NDArray
     raw_detections: Detections | None = None
+    history: list[Detections] = field(default_factory=list)
     timing_ms: dict[str, float] = field(default_factory=dict)
 
 
@@ -220,6 +222,7 @@ def robot_frames(
             frame=int(frame), t=t, robot_pos=path.pos[k].copy(), robot_heading=float(path.heading[k]),
             gt_id=ids, gt_pos=pos, gt_vel=vel, scan=scan, blind=blind, detections=believed,
             visible_frac=vis, n_subtended=n_sub, tie=tie, strong=strong, raw_detections=raw,
+            history=list(history),
             timing_ms={"lidar": 1e3 * (t1 - t0), "blind_spot_map": 1e3 * (t1b - t1),
                        "detection": 1e3 * (t2 - t1b), "tracking": 1e3 * (t2t - t2),
                        "visibility": 1e3 * (t3 - t2t), "tie_classes": 1e3 * (t4 - t3)},
