@@ -52,6 +52,11 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
     model = learn_model(train, scene, cfg=cfg, rng=r_model)
     learn_s = time.perf_counter() - t0
     lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    from socialfg.factors import TieSurface
+    from socialfg.graph.build import TieSurfaces
+    from socialfg.graph.hypotheses import refine_frame
+
+    surfaces = TieSurfaces(TieSurface(model.ties, "strong"), TieSurface(model.ties, "absent"))
     dense = dense_frames(test, min_people=min_people, radius_m=cfg.sensing.range_max_m, ids=np.unique(test.agent_id))
     timings: dict[str, list[float]] = {}
     people, virtual, n_det = [], [], []
@@ -73,9 +78,13 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
             for h in hyps:
                 occupancy_kde(np.concatenate([det.pos, h.pos]), obs.blind.grid, sigma_m=cfg.evaluation.kernel_sigma_m)
             d = time.perf_counter()
+            refine_frame(obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
+                         r_max_m=cfg.ties.r_max_m, covariances=False)
+            e = time.perf_counter()
             t.update(communities_territory=1e3 * (b - a), imputation=1e3 * (c - b),
-                     imputation_per_hypothesis=1e3 * (c - b) / max(1, len(hyps)), evaluation_kde=1e3 * (d - c))
-            t["total"] = sum(v for k, v in t.items() if k != "imputation_per_hypothesis")
+                     imputation_per_hypothesis=1e3 * (c - b) / max(1, len(hyps)), evaluation_kde=1e3 * (d - c),
+                     fg_graph=1e3 * (e - d), fg_graph_per_hypothesis=1e3 * (e - d) / max(1, len(hyps)))
+            t["total"] = sum(v for k, v in t.items() if not k.endswith("per_hypothesis") and k != "fg_graph")
             for k, v in t.items():
                 timings.setdefault(k, []).append(v)
             in_range = np.linalg.norm(obs.gt_pos - obs.robot_pos, axis=1) <= cfg.sensing.range_max_m
@@ -91,6 +100,7 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
         "ms_per_frame_median": {k: round(float(np.median(v)), 3) for k, v in timings.items()},
         "ms_per_frame_p90": {k: round(float(np.percentile(v, 90)), 3) for k, v in timings.items()},
         "model_learning_s": round(learn_s, 2),
+        "note": "total excludes fg_graph (method fg only)",
         "paper_reference_ms": {"lidar": 90, "blind_spot_map": 100, "imputation_per_hypothesis": 31, "total": 231},
         "machine": platform.processor() or platform.machine(),
     }

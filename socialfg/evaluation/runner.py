@@ -298,7 +298,7 @@ def evaluate(
     scene: Scene,
     *,
     cfg: Config,
-    methods: tuple[str, ...] = METHODS,
+    methods: tuple[str, ...] = ("vanilla", "ties"),
     n_robots: int | None = None,
     robot_ids: list[int] | None = None,
     model: SocialModel | None = None,

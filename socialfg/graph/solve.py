@@ -172,7 +172,7 @@ def levenberg_marquardt(
             converged = True
             break
     if not converged:
-        logger.warning("LM: no convergence in %d iterations (error %.6g)", cfg.lm_max_iter, error)
+        logger.debug("LM: no convergence in %d iterations (error %.6g)", cfg.lm_max_iter, error)
     return LmResult(values=values, error=error, iterations=iteration, converged=converged)
 
 
