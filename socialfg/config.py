@@ -158,13 +158,14 @@ class GraphConfig:
     lm_max_iter: int = 5  # LM outer iterations (fg: MSE 0.0201 at 20, 0.0204 at 4 on uo-180; 4x faster)
     lm_lambda0: float = 1e-3  # initial damping
     lm_tol: float = 1e-3  # stop when the relative error decrease falls below this
+    smooth_tracks: bool = False  # fg: smooth tracks over the window first (measured worse: uo-180 0.0200 vs 0.0192)
 
     def __post_init__(self) -> None:
         if self.robust not in GRAPH_ROBUST_CHOICES:
             raise ConfigError(f"config key 'graph.robust': expected one of {GRAPH_ROBUST_CHOICES}, found {self.robust!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "robust":
+            if f.name in ("robust", "smooth_tracks"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"config key 'graph.{f.name}': expected a finite number, found {value!r}")

@@ -63,7 +63,7 @@ def refine_frame(history: Sequence[Detections], strong: NDArray, labels: NDArray
     """
     now = history[-1]
     kk = len(history) - 1
-    if len(now):
+    if len(now) and cfg.smooth_tracks:
         g1, v1 = track_window_graph(history, strong, surfaces, cfg=cfg, n_neighbours=n_neighbours, r_max_m=r_max_m)
         res1 = levenberg_marquardt(g1, v1, cfg=cfg)
         ids = now.track_id.tolist()
@@ -71,7 +71,7 @@ def refine_frame(history: Sequence[Detections], strong: NDArray, labels: NDArray
         vel = np.array([res1.values.atPoint2(v_key(a, kk)) for a in ids]).reshape(-1, 2)
         werr = float(res1.error)
     else:
-        pos, vel, werr = np.zeros((0, 2)), np.zeros((0, 2)), 0.0
+        pos, vel, werr = np.array(now.pos).reshape(-1, 2), np.array(now.vel).reshape(-1, 2), 0.0
     occ = OcclusionSurface(blind)
     out: list[Hypothesis] = []
     for h in hyps:
