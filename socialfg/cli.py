@@ -22,6 +22,7 @@ EPILOG = """examples:
   socialfg ties --data data/raw/UCY/zara01/annotation.vsp --out out/zara01-ties
   socialfg occlusion --data data/raw/HERMES/Corridor-2D/bo-360-090-090.txt --robots 5
   socialfg bench
+  socialfg smooth --data data/raw/HERMES/Corridor-1D/uo-180-180-180.txt --robot-id 176 --out out/smooth
   socialfg train-detector --data data/raw/HERMES/Corridor-1D/uo-180-180-180.txt --out out/det.pt --scans 300 --epochs 1
 """
 
@@ -118,6 +119,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robots", type=int, default=10, help="robots drawn (seeded) among all people")
     p.add_argument("--frame-stride", type=int, default=4, help="use every N-th frame of each robot")
     p.add_argument("--out", type=Path, default=None, help="write occlusion.json here")
+
+    p = sub.add_parser("smooth", formatter_class=_Formatter, help="run the tracker-imputer over a whole robot run",
+                       description="Replaces --robot-id by the robot for its whole recorded path, runs detector, "
+                                   "tracker, Algorithm 1 and the GTSAM refinement every evaluation period, and "
+                                   "writes the tracks (MOTChallenge-style and Parquet) and the refined, ranked "
+                                   "hypotheses with the virtual agents' marginal covariances (hypotheses.parquet).")
+    _add_data_args(p)
+    p.add_argument("--robot-id", type=int, required=True, help="agent id replaced by the robot")
+    p.add_argument("--hypotheses", type=int, default=None, help="H")
+    p.add_argument("--max-frames", type=int, default=None, help="cap on processed frames (0 = all)")
+    p.add_argument("--ties", dest="ties_model", type=Path, default=None, help="social model .npz")
+    _add_detector_arg(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
 
     p = sub.add_parser("train-detector", formatter_class=_Formatter, help="train the learned LiDAR person detector",
                        description="Simulates scans (noise and dropouts on) from the TRAINING split of each "
@@ -409,6 +423,71 @@ def cmd_impute(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_smooth(args: argparse.Namespace) -> int:
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from socialfg.config import to_dict
+    from socialfg.data import temporal_split
+    from socialfg.errors import InputError
+    from socialfg.evaluation.io import write_json
+    from socialfg.evaluation.perception import PerceptionLog, write_track_files
+    from socialfg.evaluation.runner import eval_frames, learn_model
+    from socialfg.evaluation.simulation import robot_frames
+    from socialfg.factors import TieSurface
+    from socialfg.graph.build import TieSurfaces
+    from socialfg.graph.hypotheses import refine_frame
+    from socialfg.imputation import impute, walkable_on_grid
+    from socialfg.ties import build_communities
+    from socialfg.ties.lookup import TieLookup
+
+    cfg = _config(args)
+    scene = _scene(args, cfg)
+    traj = scene.trajectories
+    if not np.any(traj.agent_id == args.robot_id):
+        raise InputError(f"robot id {args.robot_id} is not in {scene.path}")
+    train, _ = temporal_split(traj, cfg.data.train_fraction)
+    r_model, r_sim, r_imp = np.random.default_rng(cfg.seed).spawn(3)
+    model = _load_model(args.ties_model) or learn_model(train, scene, cfg=cfg, rng=r_model,
+                                                         progress=_progress_factory(args.quiet))
+    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    surfaces = TieSurfaces(TieSurface(model.ties, "strong"), TieSurface(model.ties, "absent"))
+    frames = eval_frames(traj, args.robot_id, cfg=cfg)
+    log = PerceptionLog()
+    cols: dict[str, list] = {k: [] for k in ("frame", "t", "rank", "h", "virtual", "x", "y", "vx", "vy",
+                                             "cov_xx", "cov_xy", "cov_yy", "error")}
+    advance = _progress_factory(args.quiet)("smooth", len(frames))
+    for obs, rr in zip(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
+                                    on_frame=log), r_imp.spawn(max(1, len(frames)))):
+        det = obs.detections
+        comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+        wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
+        _, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
+                         cfg=cfg.imputation, walkable=wmask, rng=rr)
+        ref = refine_frame(obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
+                           r_max_m=cfg.ties.r_max_m, covariances=True)
+        for rank, h in enumerate(ref.hypotheses):
+            for v in range(len(h)):
+                for key, val in (("frame", obs.frame), ("t", obs.t), ("rank", rank), ("h", h.h), ("virtual", v),
+                                 ("x", h.pos[v, 0]), ("y", h.pos[v, 1]), ("vx", h.vel[v, 0]), ("vy", h.vel[v, 1]),
+                                 ("cov_xx", h.cov[v, 0, 0]), ("cov_xy", h.cov[v, 0, 1]), ("cov_yy", h.cov[v, 1, 1]),
+                                 ("error", h.error)):
+                    cols[key].append(val)
+        advance(1)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    write_track_files({args.robot_id: log}, out)
+    tmp = out / ".hypotheses.parquet.tmp"
+    pq.write_table(pa.table(cols), tmp)
+    tmp.replace(out / "hypotheses.parquet")
+    write_json(out / "config.json", {"seed": cfg.seed, "robot_id": args.robot_id, "data_path": scene.path,
+                                     "config": to_dict(cfg)})
+    print(f"{scene.name}: robot {args.robot_id}, {len(frames)} frames, {len(cols['x'])} refined virtual agents; "
+          f"wrote {out}/tracks.parquet, tracks/, hypotheses.parquet, config.json")
+    return 0
+
+
 def cmd_train_detector(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -473,7 +552,7 @@ def main(argv: list[str] | None = None) -> int:
 
     handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "ties": cmd_ties,
                 "occlusion": cmd_occlusion, "impute": cmd_impute, "bench": cmd_bench,
-                "train-detector": cmd_train_detector}
+                "train-detector": cmd_train_detector, "smooth": cmd_smooth}
     try:
         return handlers[args.command](args)
     except InputError as exc:

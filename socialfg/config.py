@@ -155,7 +155,7 @@ class GraphConfig:
     robust_k: float = 1.345  # m-estimator threshold in sigmas (Huber 95 % efficiency; Cauchy's is 2.3849)
     motion_qc: float = 0.5  # WNOA power spectral density of the acceleration, m^2/s^3 per axis
     tie_floor_sigma_m: float = 2.0  # broad Gaussian floor under the tie factor, metres
-    lm_max_iter: int = 5  # LM outer iterations (fg: MSE 0.0201 at 20, 0.0204 at 4 on uo-180; 4x faster)
+    lm_max_iter: int = 3  # LM outer iterations (fg on uo-180, H=10: MSE 0.0193 at 5, 0.0191 at 3, 0.0203 at 2)
     lm_lambda0: float = 1e-3  # initial damping
     lm_tol: float = 1e-3  # stop when the relative error decrease falls below this
     smooth_tracks: bool = False  # fg: smooth tracks over the window first (measured worse: uo-180 0.0200 vs 0.0192)

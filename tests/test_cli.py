@@ -15,7 +15,8 @@ def run_cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "socialfg.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize("command", ["demo", "evaluate", "impute", "ties", "occlusion", "bench"])
+@pytest.mark.parametrize("command", ["demo", "evaluate", "impute", "ties", "occlusion", "bench", "smooth",
+                                     "train-detector"])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as ei:
         main([command, "--help"])
@@ -121,6 +122,12 @@ def test_ties_occlusion_impute_commands(tmp_path, repo_root):
     with np.load(tmp_path / "imp" / "hypotheses.npz") as z:
         assert z["q"].shape == (128, 128) and 0 <= z["q"].min() and z["q"].max() <= 1
         assert {"hyp0_pos", "hyp1_pos", "hyp2_pos"} <= set(z.files)
+    r = run_cli("-q", "smooth", "--data", HERMES, "--robot-id", "30", "--ties", str(out / "model.npz"),
+                "--hypotheses", "2", "--max-frames", "3", "--out", str(tmp_path / "sm"), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    hyp = pq.read_table(tmp_path / "sm" / "hypotheses.parquet")
+    assert {"frame", "rank", "h", "x", "y", "cov_xx", "cov_xy", "cov_yy", "error"} <= set(hyp.column_names)
+    assert (tmp_path / "sm" / "tracks" / "robot_30.txt").exists()
     r = run_cli("impute", "--data", HERMES, "--robot-id", "30", "--frame", "1", "--ties", str(out / "model.npz"),
                 "--out", str(tmp_path / "imp2"), cwd=repo_root)
     assert r.returncode == 2 and "--frame 1" in r.stderr
