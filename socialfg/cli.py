@@ -364,10 +364,8 @@ def cmd_impute(args: argparse.Namespace) -> int:
     from socialfg.errors import InputError
     from socialfg.evaluation.io import write_json
     from socialfg.evaluation.metrics import hidden_people
-    from socialfg.evaluation.runner import learn_model
+    from socialfg.evaluation.runner import impute_frame, learn_model
     from socialfg.evaluation.simulation import robot_frames
-    from socialfg.imputation import impute, walkable_on_grid
-    from socialfg.ties import build_communities
     from socialfg.ties.lookup import TieLookup
 
     cfg = _config(args)
@@ -391,11 +389,8 @@ def cmd_impute(args: argparse.Namespace) -> int:
     obs = next(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim,
                             frame_filter=np.array([frame])))
     det = obs.detections
-    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
     lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
-    wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
-    occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                       cfg=cfg.imputation, walkable=wmask, rng=r_imp)
+    _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=r_imp)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     arrays = {"q": occ.q, "grid_origin": occ.grid.origin, "cells_per_m": occ.grid.cells_per_m,
@@ -433,13 +428,11 @@ def cmd_smooth(args: argparse.Namespace) -> int:
     from socialfg.errors import InputError
     from socialfg.evaluation.io import write_json
     from socialfg.evaluation.perception import PerceptionLog, write_track_files
-    from socialfg.evaluation.runner import eval_frames, learn_model
+    from socialfg.evaluation.runner import eval_frames, impute_frame, learn_model
     from socialfg.evaluation.simulation import robot_frames
     from socialfg.factors import TieSurface
     from socialfg.graph.build import TieSurfaces
     from socialfg.graph.hypotheses import refine_frame
-    from socialfg.imputation import impute, walkable_on_grid
-    from socialfg.ties import build_communities
     from socialfg.ties.lookup import TieLookup
 
     cfg = _config(args)
@@ -460,11 +453,7 @@ def cmd_smooth(args: argparse.Namespace) -> int:
     advance = _progress_factory(args.quiet)("smooth", len(frames))
     for obs, rr in zip(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
                                     on_frame=log), r_imp.spawn(max(1, len(frames)))):
-        det = obs.detections
-        comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-        wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
-        _, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                         cfg=cfg.imputation, walkable=wmask, rng=rr)
+        comm, _, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=rr)
         ref = refine_frame(obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
                            r_max_m=cfg.ties.r_max_m, covariances=True)
         for rank, h in enumerate(ref.hypotheses):

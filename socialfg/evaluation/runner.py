@@ -175,6 +175,36 @@ def _config_hash(cfg: Config, extra: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+def _hypothesis_rows(method: str, base: dict[str, Any], agents: NDArray, hyps: list[Hypothesis], pi: NDArray,
+                     unseen: NDArray, obs: FrameObservation, hidden: NDArray, *, cfg: Config) -> list[dict[str, Any]]:
+    """One row per hypothesis: occupancy of ``agents`` plus its virtual agents against pi."""
+    rows = []
+    for hyp in hyps:
+        pts = np.concatenate([agents, hyp.pos]) if len(hyp) else agents
+        pi_h = occupancy_kde(pts, obs.blind.grid, sigma_m=cfg.evaluation.kernel_sigma_m)
+        m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], hyp.pos, robot_pos=obs.robot_pos,
+                                        r_nav_m=cfg.imputation.r_nav_m, radius_m=cfg.evaluation.match_radius_m)
+        rows.append(dict(base, method=method, h=hyp.h, mse=occupancy_mse(pi, pi_h),
+                         mse_unseen=occupancy_mse(pi, pi_h, mask=unseen),
+                         n_virtual=len(hyp), n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+    return rows
+
+
+def impute_frame(obs: FrameObservation, model: SocialModel, lookup: TieLookup, *, cfg: Config,
+                 rng: np.random.Generator):
+    """Alg. 1 lines 2-4 and the sampling at one frame: communities, territories, q and H hypotheses.
+
+    Returns:
+        (communities, occupancy q before any virtual agent, hypotheses).
+    """
+    det = obs.detections
+    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+    wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
+    occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
+                       cfg=cfg.imputation, walkable=wmask, rng=rng)
+    return comm, occ, hyps
+
+
 def evaluate_robot(
     traj: Trajectories, scene: Scene, robot_id: int, model: SocialModel, *, cfg: Config,
     methods: tuple[str, ...], rng: np.random.Generator, split_frame: int,
@@ -230,15 +260,8 @@ def evaluate_robot(
             t3 = time.perf_counter()
             times["communities"] = 1e3 * (t2 - t1)
             times["imputation"] = 1e3 * (t3 - t2)
-            for hyp in (hyps if "ties" in methods else []):
-                pts = np.concatenate([det.pos, hyp.pos]) if len(hyp) else det.pos
-                pi_h = occupancy_kde(pts, grid, sigma_m=sigma)
-                m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], hyp.pos, robot_pos=obs.robot_pos,
-                                                r_nav_m=cfg.imputation.r_nav_m,
-                                                radius_m=cfg.evaluation.match_radius_m)
-                rows.append(dict(base, method="ties", h=hyp.h, mse=occupancy_mse(pi, pi_h),
-                                 mse_unseen=occupancy_mse(pi, pi_h, mask=unseen),
-                                 n_virtual=len(hyp), n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+            if "ties" in methods:
+                rows.extend(_hypothesis_rows("ties", base, det.pos, hyps, pi, unseen, obs, hidden, cfg=cfg))
             if "fg" in methods:
                 from socialfg.graph.hypotheses import refine_frame
 
@@ -246,15 +269,8 @@ def evaluate_robot(
                 ref = refine_frame(obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
                                    r_max_m=cfg.ties.r_max_m, covariances=False)
                 times["graph"] = 1e3 * (time.perf_counter() - t4)
-                for hyp in ref.hypotheses:
-                    pts = np.concatenate([ref.agent_pos, hyp.pos]) if len(hyp) else ref.agent_pos
-                    pi_h = occupancy_kde(pts, grid, sigma_m=sigma)
-                    m, nh, nv = hidden_match_counts(obs.gt_pos[hidden], hyp.pos, robot_pos=obs.robot_pos,
-                                                    r_nav_m=cfg.imputation.r_nav_m,
-                                                    radius_m=cfg.evaluation.match_radius_m)
-                    rows.append(dict(base, method="fg", h=hyp.h, mse=occupancy_mse(pi, pi_h),
-                                     mse_unseen=occupancy_mse(pi, pi_h, mask=unseen),
-                                     n_virtual=len(hyp), n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+                rows.extend(_hypothesis_rows("fg", base, ref.agent_pos, ref.hypotheses, pi, unseen, obs, hidden,
+                                             cfg=cfg))
             n_hid = int((hidden & in_range).sum())
             if best is None or n_hid > best.n_hidden:
                 best = Example(robot_id, obs, occ, hyps, hidden, n_hid)
