@@ -357,16 +357,14 @@ def cmd_occlusion(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_impute(args: argparse.Namespace) -> int:
+def _robot_run_setup(args: argparse.Namespace):
+    """Shared by ``impute`` and ``smooth``: config, scene, the robot id checked, the social model
+    (``--ties`` or learned on the training split) and its tie lookup, and the rngs of the run."""
     import numpy as np
 
     from socialfg.data import temporal_split
     from socialfg.errors import InputError
-    from socialfg.evaluation.io import write_json
-    from socialfg.evaluation.metrics import hidden_people
-    from socialfg.evaluation.runner import impute_frame, learn_model
-    from socialfg.evaluation.simulation import robot_frames
-    from socialfg.ties.lookup import TieLookup
+    from socialfg.evaluation.runner import learn_model, tie_lookup
 
     cfg = _config(args)
     scene = _scene(args, cfg)
@@ -374,10 +372,23 @@ def cmd_impute(args: argparse.Namespace) -> int:
     if not np.any(traj.agent_id == args.robot_id):
         raise InputError(f"robot id {args.robot_id} is not in {scene.path}")
     train, test = temporal_split(traj, cfg.data.train_fraction)
-    root = np.random.default_rng(cfg.seed)
-    r_model, r_sim, r_imp = root.spawn(3)
+    r_model, r_sim, r_imp = np.random.default_rng(cfg.seed).spawn(3)
     model = _load_model(args.ties_model) or learn_model(train, scene, cfg=cfg, rng=r_model,
                                                          progress=_progress_factory(args.quiet))
+    return cfg, scene, test, model, tie_lookup(model.ties, cfg), r_sim, r_imp
+
+
+def cmd_impute(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from socialfg.errors import InputError
+    from socialfg.evaluation.io import write_json
+    from socialfg.evaluation.metrics import hidden_people
+    from socialfg.evaluation.runner import impute_frame
+    from socialfg.evaluation.simulation import robot_frames
+
+    cfg, scene, test, model, lookup, r_sim, r_imp = _robot_run_setup(args)
+    traj = scene.trajectories
     frames = traj.frame[traj.agent_id == args.robot_id]
     frame = args.frame
     if frame is None:
@@ -389,7 +400,6 @@ def cmd_impute(args: argparse.Namespace) -> int:
     obs = next(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim,
                             frame_filter=np.array([frame])))
     det = obs.detections
-    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
     _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=r_imp)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -419,33 +429,20 @@ def cmd_impute(args: argparse.Namespace) -> int:
 
 
 def cmd_smooth(args: argparse.Namespace) -> int:
-    import numpy as np
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     from socialfg.config import to_dict
-    from socialfg.data import temporal_split
-    from socialfg.errors import InputError
     from socialfg.evaluation.io import write_json
     from socialfg.evaluation.perception import PerceptionLog, write_track_files
-    from socialfg.evaluation.runner import eval_frames, impute_frame, learn_model
+    from socialfg.evaluation.runner import eval_frames, impute_frame
     from socialfg.evaluation.simulation import robot_frames
-    from socialfg.factors import TieSurface
     from socialfg.graph.build import TieSurfaces
     from socialfg.graph.hypotheses import refine_frame
-    from socialfg.ties.lookup import TieLookup
 
-    cfg = _config(args)
-    scene = _scene(args, cfg)
+    cfg, scene, _, model, lookup, r_sim, r_imp = _robot_run_setup(args)
     traj = scene.trajectories
-    if not np.any(traj.agent_id == args.robot_id):
-        raise InputError(f"robot id {args.robot_id} is not in {scene.path}")
-    train, _ = temporal_split(traj, cfg.data.train_fraction)
-    r_model, r_sim, r_imp = np.random.default_rng(cfg.seed).spawn(3)
-    model = _load_model(args.ties_model) or learn_model(train, scene, cfg=cfg, rng=r_model,
-                                                         progress=_progress_factory(args.quiet))
-    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
-    surfaces = TieSurfaces(TieSurface(model.ties, "strong"), TieSurface(model.ties, "absent"))
+    surfaces = TieSurfaces.from_model(model.ties)
     frames = eval_frames(traj, args.robot_id, cfg=cfg)
     log = PerceptionLog()
     cols: dict[str, list] = {k: [] for k in ("frame", "t", "rank", "h", "virtual", "x", "y", "vx", "vy",

@@ -16,11 +16,10 @@ import numpy as np
 from socialfg.config import Config, merge_config
 from socialfg.data import load_scene, temporal_split
 from socialfg.evaluation.kde import occupancy_kde
-from socialfg.evaluation.runner import learn_model
+from socialfg.evaluation.runner import learn_model, tie_lookup
 from socialfg.evaluation.simulation import robot_frames
 from socialfg.imputation import impute, walkable_on_grid
 from socialfg.ties import build_communities
-from socialfg.ties.lookup import TieLookup
 
 
 def dense_frames(traj, *, min_people: int, radius_m: float, ids) -> dict[int, np.ndarray]:
@@ -51,12 +50,11 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
     t0 = time.perf_counter()
     model = learn_model(train, scene, cfg=cfg, rng=r_model)
     learn_s = time.perf_counter() - t0
-    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
-    from socialfg.factors import TieSurface
+    lookup = tie_lookup(model.ties, cfg)
     from socialfg.graph.build import TieSurfaces
     from socialfg.graph.hypotheses import refine_frame
 
-    surfaces = TieSurfaces(TieSurface(model.ties, "strong"), TieSurface(model.ties, "absent"))
+    surfaces = TieSurfaces.from_model(model.ties)
     dense = dense_frames(test, min_people=min_people, radius_m=cfg.sensing.range_max_m, ids=np.unique(test.agent_id))
     timings: dict[str, list[float]] = {}
     people, virtual, n_det = [], [], []

@@ -127,6 +127,11 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     return SocialModel(ties, calib, walk)
 
 
+def tie_lookup(ties, cfg: Config) -> TieLookup:
+    """The imputation's cached tie rasters at the grid resolution and sensor model of ``cfg``."""
+    return TieLookup(ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+
+
 def _default_calibration(cfg: Config) -> Calibration:
     return Calibration(label_radius_m=cfg.imputation.calibration_label_radius_m,
                        target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
@@ -140,7 +145,7 @@ def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibra
     if len(elig) == 0:
         return _default_calibration(cfg)
     robots = r_pick.choice(elig, size=min(cfg.imputation.calibration_robots, len(elig)), replace=False)
-    lookup = TieLookup(ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    lookup = tie_lookup(ties, cfg)
     feats, labels = [], []
     frame_lists = []
     for rid in robots:
@@ -211,7 +216,7 @@ def evaluate_robot(
     advance: Callable[[int], None] = lambda n=1: None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any], Example | None, PerceptionLog]:
     """Evaluate one robot: rows per (frame, method, hypothesis), occlusion, timing, perception log."""
-    lookup = TieLookup(model.ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+    lookup = tie_lookup(model.ties, cfg)
     frames = eval_frames(traj, robot_id, cfg=cfg, split_frame=split_frame)
     rows: list[dict[str, Any]] = []
     occluded: list[NDArray] = []
@@ -223,10 +228,9 @@ def evaluate_robot(
     plog = PerceptionLog()
     surfaces = None
     if "fg" in methods:
-        from socialfg.factors import TieSurface
         from socialfg.graph.build import TieSurfaces
 
-        surfaces = TieSurfaces(TieSurface(model.ties, "strong"), TieSurface(model.ties, "absent"))
+        surfaces = TieSurfaces.from_model(model.ties)
     for obs in robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
                             on_frame=plog):
         times = dict(obs.timing_ms)

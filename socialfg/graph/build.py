@@ -30,7 +30,7 @@ from socialfg.config import GraphConfig
 from socialfg.factors import OcclusionSurface, TieSurface, make_occlusion_factor, make_tie_factor
 from socialfg.graph.keys import u_key, v_key, x_key
 from socialfg.graph.noise import detection_noise, motion_psd
-from socialfg.types import Detections
+from socialfg.types import Detections, TieModel
 
 VELOCITY_PRIOR_SIGMA_MPS = 0.5  # weak prior on each slot's velocity from the tracker
 VIRTUAL_PRIOR_SIGMA_M = 0.5  # a virtual agent stays near where Alg. 1 sampled it
@@ -43,6 +43,11 @@ class TieSurfaces:
 
     strong: TieSurface
     absent: TieSurface
+
+    @staticmethod
+    def from_model(model: TieModel) -> "TieSurfaces":
+        """Both cost surfaces of a learned tie model."""
+        return TieSurfaces(TieSurface(model, "strong"), TieSurface(model, "absent"))
 
     def of(self, is_strong: bool) -> TieSurface:
         return self.strong if is_strong else self.absent
