@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from socialfg.detection.metrics import detection_scores
 from socialfg.evaluation.simulation import PerceptionRecord
+from socialfg.tracking.io import write_mot_rows
 from socialfg.tracking.metrics import MotScorer
 
 ROBOT_ID_STRIDE = 10_000_000  # ids of different robots' runs never collide in one MOT accumulator
@@ -60,8 +61,7 @@ class PerceptionLog:
 def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path) -> None:
     """The robot's tracks per run: ``tracks/robot_<id>.txt`` (MOTChallenge style) and ``tracks.parquet``.
 
-    MOT text rows: ``frame,id,bb_left,bb_top,bb_width,bb_height,conf,x,y,z`` with a 0.5 m box around
-    the world position (metres), conf 1 = confirmed, 0.5 = coasting, z = -1.
+    MOT text layout: :mod:`socialfg.tracking.io` (conf 1 = confirmed, 0.5 = coasting).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -74,12 +74,8 @@ def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path) -> None:
         frames = np.asarray(a["frames"])
         trk = a["trk"]
         fr = frames[trk[:, 0].astype(np.int64)] if len(trk) else np.zeros(0, np.int64)
-        lines = [f"{int(f)},{int(i)},{x - 0.25:.6f},{y - 0.25:.6f},0.5,0.5,{c:g},{x:.6f},{y:.6f},-1"
-                 for f, i, x, y, c in zip(fr, trk[:, 1], trk[:, 2], trk[:, 3], trk[:, 4])]
-        path = out_dir / "tracks" / f"robot_{robot}.txt"
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text("\n".join(lines) + ("\n" if lines else ""))
-        tmp.replace(path)
+        write_mot_rows(out_dir / "tracks" / f"robot_{robot}.txt", fr, trk[:, 1].astype(np.int64), trk[:, 2:4],
+                       trk[:, 4])
         cols["robot"] += [robot] * len(fr)
         cols["frame"] += fr.tolist()
         cols["track_id"] += trk[:, 1].astype(np.int64).tolist()

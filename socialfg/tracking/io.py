@@ -99,11 +99,28 @@ def write_mot_tracks(path: str | Path, tracks: Sequence[Tracks], *,
     conf = np.full(len(tab["status"]), MOT_CONF[TrackStatus.CONFIRMED])
     for code, value in MOT_CONF.items():
         conf[tab["status"] == code] = value
+    return write_mot_rows(path, tab["frame"], tab["track_id"], np.column_stack([tab["x"], tab["y"]]), conf)
+
+
+def write_mot_rows(path: str | Path, frame: np.ndarray, track_id: np.ndarray, pos: np.ndarray,
+                   conf: np.ndarray) -> Path:
+    """Write MOT text (layout in the module docstring) from flat columns, atomically.
+
+    Args:
+        path: the ``.txt`` file to write.
+        frame, track_id: (n,) int frame numbers and track ids.
+        pos: (n, 2) float world positions, metres.
+        conf: (n,) float ``conf`` values (see :data:`MOT_CONF`).
+    Returns:
+        ``path``.
+    """
+    path = Path(path)
+    pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
     h = MOT_BOX_M / 2
     lines = [
-        f"{f},{i},{x - h:.6f},{y - h:.6f},{MOT_BOX_M:g},{MOT_BOX_M:g},{c:g},{x:.6f},{y:.6f},-1"
-        for f, i, x, y, c in zip(tab["frame"].tolist(), tab["track_id"].tolist(), tab["x"].tolist(),
-                                 tab["y"].tolist(), conf.tolist())
+        f"{int(f)},{int(i)},{x - h:.6f},{y - h:.6f},{MOT_BOX_M:g},{MOT_BOX_M:g},{c:g},{x:.6f},{y:.6f},-1"
+        for f, i, x, y, c in zip(np.asarray(frame).tolist(), np.asarray(track_id).tolist(), pos[:, 0].tolist(),
+                                 pos[:, 1].tolist(), np.asarray(conf, dtype=np.float64).tolist())
     ]
     tmp = _tmp(path)
     tmp.write_text("".join(line + "\n" for line in lines))
