@@ -301,6 +301,7 @@ class TrackStatus:
     TENTATIVE = 0  # born, not yet confirmed by enough hits
     CONFIRMED = 1  # matched to a detection this frame
     COASTING = 2  # confirmed earlier, unmatched this frame (predicted only)
+    BRIDGED = 3  # offline only: unmatched this frame, but re-detected later (an occlusion bridged with hindsight)
 
 
 @dataclass(frozen=True, slots=True)

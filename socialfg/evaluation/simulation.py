@@ -129,7 +129,7 @@ def tracks_as_detections(tracks: Tracks) -> Detections:
 
     Choice: confirmed tracks score 1, coasting ones 0.5; the position covariance is the track's.
     """
-    score = np.where(tracks.status == TrackStatus.COASTING, 0.5, 1.0)
+    score = np.where(tracks.status == TrackStatus.CONFIRMED, 1.0, 0.5)
     return Detections(tracks.t, tracks.pos, tracks.vel, tracks.cov[:, :2, :2], score, tracks.track_id)
 
 

@@ -37,7 +37,7 @@ logger = logging.getLogger(__name__)
 #: Side of the square box written around each track position in MOT text, metres.
 MOT_BOX_M = 0.5
 #: MOT ``conf`` value per :class:`TrackStatus`.
-MOT_CONF = {TrackStatus.CONFIRMED: 1.0, TrackStatus.COASTING: 0.5, TrackStatus.TENTATIVE: 0.25}
+MOT_CONF = {TrackStatus.CONFIRMED: 1.0, TrackStatus.COASTING: 0.5, TrackStatus.BRIDGED: 0.5, TrackStatus.TENTATIVE: 0.25}
 MOT_COLUMNS = ("frame", "id", "bb_left", "bb_top", "bb_width", "bb_height", "conf", "x", "y", "z")
 PARQUET_COLUMNS = ("frame", "t", "track_id", "x", "y", "vx", "vy", "status")
 
