@@ -34,8 +34,10 @@ from socialfg.data import load_scene, temporal_split
 from socialfg.evaluation.io import write_csv, write_json
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import hidden_people, occupancy_mse
-from socialfg.evaluation.runner import eval_frames, impute_frame, learn_model, select_robots, tie_lookup
-from socialfg.evaluation.simulation import robot_frames
+from socialfg.evaluation.runner import select_robots
+from socialfg.learning import learn_model
+from socialfg.pipeline import impute_frame, tie_lookup
+from socialfg.simulation import eval_frames, robot_frames
 from socialfg.plotting import grid_extent, new_figure, save_figure
 from socialfg.plotting.figures import ExamplePanels, corridor_window, plot_examples
 from socialfg.types import Detections

@@ -25,7 +25,7 @@ import numpy as np
 from socialfg.config import load_config, to_dict
 from socialfg.data import load_scene
 from socialfg.evaluation.io import write_csv, write_json
-from socialfg.evaluation.runner import eligible_robots
+from socialfg.data import eligible_agents as eligible_robots
 from socialfg.plotting import OCCLUSION_CLASSES, new_figure, save_figure
 from socialfg.plotting.figures import plot_occlusion_groups
 from socialfg.sensing import occlusion_classes, scene_occlusion

@@ -18,7 +18,7 @@ import numpy as np
 from socialfg.config import load_config
 from socialfg.data import load_scene, temporal_split
 from socialfg.evaluation.io import write_json
-from socialfg.evaluation.runner import eligible_robots
+from socialfg.data import eligible_agents as eligible_robots
 from socialfg.sensing import occlusion_classes, scene_occlusion
 from socialfg.ties import learn_tie_model, tie_entropies
 

@@ -29,8 +29,8 @@ from socialfg.config import load_config, to_dict
 from socialfg.data import load_scene, temporal_split
 from socialfg.evaluation.io import write_json
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
-from socialfg.evaluation.runner import eval_frames, select_robots
-from socialfg.evaluation.simulation import robot_frames
+from socialfg.evaluation.runner import select_robots
+from socialfg.simulation import eval_frames, robot_frames
 from socialfg.graph.build import TieSurfaces
 from socialfg.graph.tracker import GraphTracker, front_end_config
 from socialfg.ties import learn_tie_model

@@ -339,7 +339,7 @@ def cmd_ties(args: argparse.Namespace) -> int:
     from socialfg.config import to_dict
     from socialfg.data import temporal_split
     from socialfg.evaluation.io import write_json
-    from socialfg.evaluation.runner import learn_model
+    from socialfg.learning import learn_model
     from socialfg.ties import tie_entropies
 
     cfg = _config(args)
@@ -378,7 +378,7 @@ def cmd_occlusion(args: argparse.Namespace) -> int:
     import numpy as np
 
     from socialfg.evaluation.io import write_json
-    from socialfg.evaluation.runner import eligible_robots
+    from socialfg.data import eligible_agents as eligible_robots
     from socialfg.sensing import occlusion_classes, scene_occlusion
 
     cfg = _config(args)
@@ -403,7 +403,8 @@ def _robot_run_setup(args: argparse.Namespace):
 
     from socialfg.data import temporal_split
     from socialfg.errors import InputError
-    from socialfg.evaluation.runner import learn_model, tie_lookup
+    from socialfg.learning import learn_model
+    from socialfg.pipeline import tie_lookup
 
     cfg = _config(args)
     scene = _scene(args, cfg)
@@ -423,8 +424,8 @@ def cmd_impute(args: argparse.Namespace) -> int:
     from socialfg.errors import InputError
     from socialfg.evaluation.io import write_json
     from socialfg.evaluation.metrics import hidden_people
-    from socialfg.evaluation.runner import impute_frame
-    from socialfg.evaluation.simulation import robot_frames
+    from socialfg.pipeline import impute_frame
+    from socialfg.simulation import robot_frames
 
     cfg, scene, test, model, lookup, r_sim, r_imp = _robot_run_setup(args)
     traj = scene.trajectories
@@ -474,8 +475,8 @@ def cmd_smooth(args: argparse.Namespace) -> int:
     from socialfg.config import to_dict
     from socialfg.evaluation.io import write_json
     from socialfg.evaluation.perception import PerceptionLog, write_track_files
-    from socialfg.evaluation.runner import eval_frames, fg_frame
-    from socialfg.evaluation.simulation import robot_frames
+    from socialfg.pipeline import fg_frame
+    from socialfg.simulation import eval_frames, robot_frames
     from socialfg.graph.build import TieSurfaces
     from socialfg.graph.tracker import GraphTracker
 
@@ -490,7 +491,7 @@ def cmd_smooth(args: argparse.Namespace) -> int:
     advance = _progress_factory(args.quiet)("smooth", len(frames))
     for obs, rr in zip(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
                                     on_frame=log, extra_trackers={"fg": tracker}), r_imp.spawn(max(1, len(frames)))):
-        ref, _ = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rr, covariances=True)
+        ref, _, _ = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rr, covariances=True)
         for rank, h in enumerate(ref.hypotheses):
             for v in range(len(h)):
                 for key, val in (("frame", obs.frame), ("t", obs.t), ("rank", rank), ("h", h.h), ("virtual", v),

@@ -507,14 +507,27 @@ class Calibration:
 
 @dataclass(frozen=True, slots=True)
 class SocialModel:
-    """Everything learned from a training split: tie histograms, calibration, walkable prior."""
+    """Everything learned from training data: tie histograms, calibration (with the imputation
+    gate), walkable prior, the PCF baseline's target, and where it all came from.
+
+    Attributes:
+        ties: the tie histograms.
+        calibration: q's logistic map and the gate.
+        walkable: the scene's walkable prior (None for a model pooled over recordings).
+        pcf: the PCF baseline's :class:`~socialfg.imputation.pcf.PcfModel`, or None.
+        provenance: datasets, split, config hash, seed and code version (JSON-serialisable).
+    """
 
     ties: TieModel
     calibration: Calibration
     walkable: WalkableMap | None = None
+    pcf: object | None = None
+    provenance: dict = field(default_factory=dict)
 
     def save(self, path: str | Path) -> None:
         """Write an ``.npz`` (atomically: temp file then rename)."""
+        import json
+
         p = Path(path)
         arrays = dict(
             r_edges=self.ties.r_edges, theta_edges=self.ties.theta_edges,
@@ -524,10 +537,16 @@ class SocialModel:
                             self.calibration.kernel_sigma_m, self.calibration.gate_min_density]),
             calib_target=np.array(self.calibration.target),
             calib_context=np.asarray(self.calibration.context, dtype=np.float64),
+            provenance=np.array(json.dumps(self.provenance, sort_keys=True, default=str)),
         )
         if self.walkable is not None:
             w = self.walkable
             arrays.update(walk_origin=w.grid.origin, walk_cpm=w.grid.cells_per_m, walk_mask=w.mask)
+        if self.pcf is not None:
+            c = self.pcf
+            arrays.update(pcf_r=c.r, pcf_g=c.g, pcf_stats=np.array([c.density, c.count_mean, c.count_std,
+                                                                    c.sigma_m, c.n_frames], dtype=np.float64))
+        p.parent.mkdir(parents=True, exist_ok=True)
         tmp = p.with_name(p.name + ".tmp.npz")
         np.savez_compressed(tmp, **arrays)
         tmp.replace(p)
@@ -535,6 +554,9 @@ class SocialModel:
     @staticmethod
     def load(path: str | Path) -> "SocialModel":
         """Read a model written by :meth:`save`; raises ``DataFormatError`` naming the file."""
+        import json
+        import zipfile
+
         try:
             with np.load(path) as z:
                 ties = TieModel(z["r_edges"], z["theta_edges"], z["strong"], z["absent"],
@@ -548,6 +570,13 @@ class SocialModel:
                 if "walk_mask" in z:
                     mask = z["walk_mask"].astype(bool)
                     walk = WalkableMap(GridSpec(z["walk_origin"], float(z["walk_cpm"]), mask.shape), mask)
-        except (OSError, KeyError, ValueError) as exc:
+                pcf = None
+                if "pcf_r" in z:
+                    from socialfg.imputation.pcf import PcfModel
+
+                    d, cm, cs, sg, nf = (float(v) for v in z["pcf_stats"])
+                    pcf = PcfModel(z["pcf_r"], z["pcf_g"], d, cm, cs, sg, int(nf))
+                prov = json.loads(str(z["provenance"])) if "provenance" in z else {}
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
             raise DataFormatError(f"{path}: not a socialfg model file ({exc})") from exc
-        return SocialModel(ties, Calibration(a, b, rad, target, sig, gate, context), walk)
+        return SocialModel(ties, Calibration(a, b, rad, target, sig, gate, context), walk, pcf, prov)

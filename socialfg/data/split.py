@@ -33,3 +33,13 @@ def temporal_split(traj: Trajectories, train_fraction: float = 0.7) -> tuple[Tra
     cut = split_frame(traj, train_fraction)
     is_train = traj.frame < cut
     return traj.select(is_train), traj.select(~is_train)
+
+
+def eligible_agents(traj: Trajectories, *, min_duration_s: float):
+    """(R,) int64 ids of the people observed for at least ``min_duration_s`` seconds in ``traj``
+    (the candidates for a simulated robot: training, calibration, evaluation)."""
+    import numpy as np
+
+    ids = np.unique(traj.agent_id)
+    dur = np.array([np.ptp(traj.t[traj.agent_id == i]) for i in ids]) if len(ids) else np.zeros(0)
+    return ids[dur >= min_duration_s]

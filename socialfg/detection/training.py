@@ -1,7 +1,8 @@
 """Training data and training loop of the ``learned`` detector (``socialfg train-detector``).
 
 Scans are simulated by our own sensing module along robot paths in the *training* split of each
-scene (a random eligible pedestrian replaced by the robot, :func:`simulated_scans`),
+scene (a random eligible pedestrian replaced by the robot, :func:`socialfg.sensing.scan_frames`,
+the sensing chain the simulated robots of the evaluation use too),
 with range noise and dropouts on. Point labels come from the simulator's ground truth
 (``Scan.hit_agent``): offline training on the training split only, never at detection time.
 torch is imported inside the functions (and through :mod:`socialfg.detection.learned`).
@@ -12,7 +13,7 @@ import dataclasses
 import logging
 import os
 import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,12 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import Config
-from socialfg.data import temporal_split
+from socialfg.data import eligible_agents, temporal_split
 from socialfg.detection.cutouts import make_cutouts, point_xy, to_polar_frame
 from socialfg.errors import InputError
-from socialfg.geometry import heading_from_velocity
-from socialfg.sensing import body_circles, robot_path, simulate_scan
-from socialfg.types import Obstacles, Scan, Scene, Trajectories
+from socialfg.sensing import scan_frames
+from socialfg.types import Scene
 
 log = logging.getLogger(__name__)
 
@@ -38,43 +38,6 @@ MAX_ROBOTS_PER_SCENE = 40  # robots sampled per scene (more robots = more divers
 
 def _no_progress(stage: str, total: int) -> Callable[[int], None]:
     return lambda n=1: None
-
-
-def _eligible_robots(train, *, min_duration_s: float) -> NDArray:
-    """(R,) int64 ids observed for at least ``min_duration_s`` (as ``evaluation.runner.eligible_robots``;
-    not imported from there because the runner imports the whole pipeline, detection included)."""
-    ids = np.unique(train.agent_id)
-    dur = np.array([np.ptp(train.t[train.agent_id == i]) for i in ids]) if len(ids) else np.zeros(0)
-    return ids[dur >= min_duration_s]
-
-
-def simulated_scans(train: Trajectories, obstacles: Obstacles, robot_id: int, frames: NDArray, *,
-                    cfg: Config, rng: np.random.Generator) -> Iterator[tuple[Scan, NDArray, NDArray]]:
-    """Scans of the robot replacing ``robot_id`` at ``frames``, with the crowd's ground truth.
-
-    The same sensing chain as :func:`socialfg.evaluation.simulation.robot_frames` (robot path,
-    everybody else's leg circles, simulated LiDAR with ``cfg.sensing`` noise), without the
-    per-frame blind-spot maps, detector and tie classes that training does not need. The scan
-    simulation is stateless, so only the wanted frames are simulated.
-
-    Yields:
-        scan, gt_id (P,) int64, gt_pos (P, 2) float64 metres world.
-    """
-    path = robot_path(train, robot_id, cfg=cfg.sensing)
-    k_of = {int(f): k for k, f in enumerate(path.frame)}
-    for frame in frames:
-        k = k_of.get(int(frame))
-        if k is None:
-            continue
-        sl = train.frame_slice(int(frame))
-        ids = train.agent_id[sl]
-        keep = ids != robot_id
-        ids, pos, vel = ids[keep], train.pos[sl][keep], train.vel[sl][keep]
-        heading = heading_from_velocity(vel, ids, still_speed_mps=cfg.sensing.still_speed_mps)
-        t = float(path.t[k])
-        pose = np.array([path.pos[k, 0], path.pos[k, 1], path.heading[k]])
-        circles, owner = body_circles(pos, vel, heading, ids, t, cfg=cfg.sensing)
-        yield simulate_scan(pose, circles, owner, obstacles, t=t, cfg=cfg.sensing, rng=rng), ids, pos
 
 
 def scan_labels(scan, gt_id: NDArray, gt_pos: NDArray, idx: NDArray, *,
@@ -152,7 +115,7 @@ def generate_training_data(
         if n_s == 0:
             continue
         train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
-        elig = _eligible_robots(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
+        elig = eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
         if len(elig) == 0:
             raise InputError(f"{scene.name}: no eligible robot in the training split")
         robots = s_rng.permutation(elig)[:MAX_ROBOTS_PER_SCENE]
@@ -167,8 +130,8 @@ def generate_training_data(
             wanted = frames[start::stride][: n_s - got]
             if len(wanted) == 0:
                 continue
-            for scan, gt_id, gt_pos in simulated_scans(train, scene.obstacles, int(rid), wanted,
-                                                       cfg=sim_cfg, rng=r_rng):
+            for sf in scan_frames(train, scene.obstacles, int(rid), cfg=sim_cfg.sensing, rng=r_rng, frames=wanted):
+                scan, gt_id, gt_pos = sf.scan, sf.gt_id, sf.gt_pos
                 idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=det.cutout_window_m,
                                         n_points=det.cutout_points, depth_m=det.cutout_depth_m)
                 lab, ign, off = scan_labels(scan, gt_id, gt_pos, idx,

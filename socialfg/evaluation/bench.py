@@ -16,8 +16,9 @@ import numpy as np
 from socialfg.config import Config, merge_config
 from socialfg.data import load_scene, temporal_split
 from socialfg.evaluation.kde import occupancy_kde
-from socialfg.evaluation.runner import learn_model, tie_lookup
-from socialfg.evaluation.simulation import robot_frames
+from socialfg.learning import learn_model
+from socialfg.pipeline import tie_lookup
+from socialfg.simulation import robot_frames
 from socialfg.imputation import impute, walkable_on_grid
 from socialfg.ties import build_communities
 

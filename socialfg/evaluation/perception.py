@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.detection.metrics import detection_scores
-from socialfg.evaluation.simulation import PerceptionRecord
+from socialfg.simulation import PerceptionRecord
 from socialfg.tracking.io import write_mot_rows
 from socialfg.tracking.metrics import MotScorer
 

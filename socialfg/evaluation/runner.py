@@ -16,7 +16,7 @@ import json
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import Config, to_dict
-from socialfg.data import temporal_split
+from socialfg.data import eligible_agents, temporal_split
+from socialfg.data import eligible_agents as eligible_robots  # noqa: F401  (old name)
 from socialfg.errors import InputError
 from socialfg.evaluation.io import write_json
 from socialfg.evaluation.kde import occupancy_kde
@@ -38,14 +39,22 @@ from socialfg.evaluation.metrics import (
     reliability_counts,
 )
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
-from socialfg.evaluation.simulation import FrameObservation, robot_frames, sample_period_s
-from socialfg.imputation import calibration_samples, fit_calibration, impute, walkable_map, walkable_on_grid
-from socialfg.imputation.gate import detected_density, fit_gate
+from socialfg.imputation import impute, walkable_on_grid
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
+from socialfg.learning import learn_model
+from socialfg.pipeline import fg_frame, tie_lookup
 from socialfg.sensing import occlusion_classes
+from socialfg.simulation import FrameObservation, eval_frames, robot_frames
 from socialfg.ties import build_communities, learn_tie_model
 from socialfg.ties.lookup import TieLookup
-from socialfg.types import Calibration, Hypothesis, OccupancyGrid, Scene, SocialModel, Trajectories
+from socialfg.types import (
+    Calibration,
+    Hypothesis,
+    OccupancyGrid,
+    Scene,
+    SocialModel,
+    Trajectories,
+)
 
 log = logging.getLogger(__name__)
 
@@ -82,17 +91,10 @@ class EvaluationResult:
     perception: dict[int, PerceptionLog] = field(default_factory=dict)
 
 
-def eligible_robots(test: Trajectories, *, min_duration_s: float) -> NDArray:
-    """(R,) int64 ids of test-split people observed for at least ``min_duration_s``."""
-    ids, first = np.unique(test.agent_id, return_index=True)
-    dur = np.array([np.ptp(test.t[test.agent_id == i]) for i in ids]) if len(ids) else np.zeros(0)
-    return ids[dur >= min_duration_s]
-
-
 def select_robots(test: Trajectories, *, n: int | None, ids: list[int] | None, cfg: Config,
                   rng: np.random.Generator, source: str) -> list[int]:
     """The robots to evaluate: explicit ``ids`` (checked) or ``n`` drawn (seeded) among the eligible."""
-    elig = eligible_robots(test, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    elig = eligible_agents(test, min_duration_s=cfg.evaluation.min_robot_duration_s)
     if ids:
         present = set(int(i) for i in np.unique(test.agent_id))
         for i in ids:
@@ -104,109 +106,6 @@ def select_robots(test: Trajectories, *, n: int | None, ids: list[int] | None, c
         raise InputError(f"{source}: no test-split person is observed for {cfg.evaluation.min_robot_duration_s} s")
     n = min(n or cfg.evaluation.robots, len(elig))
     return sorted(int(i) for i in rng.choice(elig, size=n, replace=False))
-
-
-def eval_frames(traj: Trajectories, robot_id: int, *, cfg: Config, split_frame: int | None = None) -> NDArray:
-    """Frames of the robot's path to evaluate: after t_c of history, every ``eval_period_s``."""
-    rows = traj.agent_id == robot_id
-    frames = traj.frame[rows]
-    if split_frame is not None:
-        frames = frames[frames >= split_frame]
-    if len(frames) == 0:
-        return frames
-    dt = sample_period_s(traj)
-    skip = int(np.ceil(cfg.ties.t_c_s / dt))
-    stride = max(1, int(round(cfg.evaluation.eval_period_s / dt)))
-    out = frames[skip::stride]
-    if cfg.evaluation.max_frames > 0:
-        out = out[: cfg.evaluation.max_frames]
-    return out
-
-
-def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.random.Generator,
-                progress: Progress = _no_progress) -> SocialModel:
-    """Tie histograms, walkable prior and calibration from the training split only."""
-    ties = learn_tie_model(train, cfg=cfg.ties)
-    walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
-            if cfg.imputation.use_walkable else None)
-    calib = _default_calibration(cfg)
-    if cfg.imputation.calibrate:
-        calib = _fit_calibration(train, scene, ties, walk, cfg=cfg, rng=rng, progress=progress)
-    return SocialModel(ties, calib, walk)
-
-
-def tie_lookup(ties, cfg: Config) -> TieLookup:
-    """The imputation's cached tie rasters at the grid resolution and sensor model of ``cfg``."""
-    return TieLookup(ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
-
-
-def _default_calibration(cfg: Config) -> Calibration:
-    return Calibration(label_radius_m=cfg.imputation.calibration_label_radius_m,
-                       target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
-
-
-def _fit_calibration(train, scene, ties, walk, *, cfg, rng, progress) -> Calibration:
-    """Simulate robots in the training split, fit q's logistic map against the hidden people, then
-    the imputation gate's density threshold (:func:`_fit_gate`) on the same frames."""
-    r_pick, r_sim, r_sub = rng.spawn(3)
-    elig = eligible_robots(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
-    radius = cfg.imputation.calibration_label_radius_m
-    if len(elig) == 0:
-        return _default_calibration(cfg)
-    robots = r_pick.choice(elig, size=min(cfg.imputation.calibration_robots, len(elig)), replace=False)
-    lookup = tie_lookup(ties, cfg)
-    feats, labels = [], []
-    frame_lists = []
-    kept: list[tuple[int, FrameObservation]] = []
-    for rid in robots:
-        f = eval_frames(train, int(rid), cfg=cfg)[: cfg.imputation.calibration_frames]
-        frame_lists.append(f)
-    advance = progress("calibration", int(sum(len(f) for f in frame_lists)))
-    for rid, frames, r in zip(robots, frame_lists, r_sim.spawn(len(robots))):
-        for obs in robot_frames(train, scene.obstacles, int(rid), cfg=cfg, rng=r, frame_filter=frames):
-            det = obs.detections
-            comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-            hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
-            wmask = walkable_on_grid(walk, obs.blind.grid) if walk is not None else None
-            f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
-                                         robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,
-                                         label_radius_m=radius, rng=r_sub,
-                                         target=cfg.imputation.calibration_target,
-                                         kernel_sigma_m=cfg.evaluation.kernel_sigma_m,
-                                         context=cfg.imputation.context_features)
-            feats.append(f)
-            labels.append(lab)
-            kept.append((int(rid), replace(obs, scan=None, history=[], raw_detections=None)))
-            advance(1)
-    if not feats:
-        return _default_calibration(cfg)
-    calib = fit_calibration(np.concatenate(feats, axis=0), np.concatenate(labels), label_radius_m=radius,
-                            target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
-    return replace(calib, gate_min_density=_fit_gate(kept, SocialModel(ties, calib, walk), lookup, cfg=cfg,
-                                                     rng=r_sub))
-
-
-GATE_HYPOTHESES = 3  # hypotheses per training frame when fitting the gate (the gain is their mean)
-
-
-def _fit_gate(frames: list[tuple[int, FrameObservation]], model: SocialModel, lookup: TieLookup, *,
-              cfg: Config, rng: np.random.Generator) -> float:
-    """The gate's density threshold from the MSE gain of imputing on training frames (imputation.gate);
-    ``frames`` are (simulated robot, frame) pairs: the robot is the unit of the confidence bound."""
-    sigma = cfg.evaluation.kernel_sigma_m
-    icfg = replace(cfg, imputation=replace(cfg.imputation, hypotheses=GATE_HYPOTHESES))
-    dens, gain, robots = [], [], []
-    for (rid, obs), r in zip(frames, rng.spawn(len(frames))):
-        robots.append(rid)
-        grid = obs.blind.grid
-        pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
-        mse0 = occupancy_mse(pi, occupancy_kde(obs.detections.pos, grid, sigma_m=sigma))
-        _, _, hyps = impute_frame(obs, model, lookup, cfg=icfg, rng=r, gate=False)
-        mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]), grid,
-                                                         sigma_m=sigma)) for h in hyps])
-        dens.append(detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m))
-        gain.append(mse0 - mse1)
-    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots))
 
 
 CACHE_VERSION = 5  # bump when the cached per-robot files change layout
@@ -256,61 +155,11 @@ def _hypothesis_rows(method: str, base: dict[str, Any], agents: NDArray, hyps: l
     return rows
 
 
-def impute_frame(obs: FrameObservation, model: SocialModel, lookup: TieLookup, *, cfg: Config,
-                 rng: np.random.Generator, gate: bool | None = None):
-    """Alg. 1 lines 2-4 and the sampling at one frame: communities, territories, q and H hypotheses.
-
-    The imputation gate (``cfg.imputation.gate``, or ``gate`` if given) closed at this frame gives
-    H empty hypotheses (the detections alone).
-
-    Returns:
-        (communities, occupancy q before any virtual agent, hypotheses).
-    """
-    det = obs.detections
-    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-    wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
-    occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                       cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
-    return comm, occ, hyps
-
-
-def with_belief(obs: FrameObservation, tracker: str) -> FrameObservation:
-    """The frame as seen through an extra tracker's tracks (``obs.beliefs[tracker]``); ``obs`` itself
-    when that tracker did not run (the oracle detector has no tracker)."""
-    b = obs.beliefs.get(tracker)
-    if b is None:
-        return obs
-    return replace(obs, detections=b.detections, history=b.history, tie=b.tie, strong=b.strong)
-
-
-def fg_frame(obs: FrameObservation, model: SocialModel, lookup: TieLookup, surfaces, *, cfg: Config,
-             rng: np.random.Generator, covariances: bool = False):
-    """Method ``fg`` at one frame: the factor-graph tracker's tracks (``obs.beliefs["fg"]``; the
-    oracle's detections when no tracker ran), Alg. 1 on them, each hypothesis refined in its graph
-    (``graph.refine``; else Alg. 1's samples as they are).
-
-    Returns:
-        (the refined frame, timings in ms: ``fg_imputation`` and ``graph``).
-    """
-    from socialfg.graph.hypotheses import RefinedFrame, refine_frame
-
-    t0 = time.perf_counter()
-    fobs = with_belief(obs, "fg")
-    comm, _, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng)
-    t1 = time.perf_counter()
-    if cfg.graph.refine:
-        ref = refine_frame(fobs.history, fobs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
-                           r_max_m=cfg.ties.r_max_m, covariances=covariances)
-    else:
-        ref = RefinedFrame(fobs.detections.pos, fobs.detections.vel, list(hyps), 0.0)
-    return ref, {"fg_imputation": 1e3 * (t1 - t0), "graph": 1e3 * (time.perf_counter() - t1)}
-
-
 def _fg_rows(rows: list[dict[str, Any]], base: dict[str, Any], obs: FrameObservation, model: SocialModel,
              lookup: TieLookup, surfaces, pi: NDArray, unseen: NDArray, hidden: NDArray,
              xent: tuple[NDArray, NDArray], *, cfg: Config, rng: np.random.Generator) -> dict[str, float]:
     """Rows of method ``fg`` (:func:`fg_frame`); returns its timings."""
-    ref, times = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rng)
+    ref, _, times = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rng)
     kept = None
     if "fg" in obs.beliefs and len(ref.agent_pos):
         base_pos = obs.detections.pos

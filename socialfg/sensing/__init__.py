@@ -7,6 +7,7 @@ visible ray fraction, and :func:`occlusion_classes` / :func:`scene_occlusion` th
 occlusion-severity statistics.
 """
 from socialfg.sensing.lidar import body_circles, scan_angles, simulate_scan
+from socialfg.sensing.replay import ScanFrame, scan_frames
 from socialfg.sensing.robot import crowd_without, robot_path, smooth_velocity
 from socialfg.sensing.severity import OCCLUSION_CLASSES, occlusion_classes, scene_occlusion
 from socialfg.sensing.visibility import BlindSpotMapper, blind_spot_grid, local_grid, person_visibility
@@ -14,6 +15,8 @@ from socialfg.sensing.visibility import BlindSpotMapper, blind_spot_grid, local_
 __all__ = [
     "OCCLUSION_CLASSES",
     "BlindSpotMapper",
+    "ScanFrame",
+    "scan_frames",
     "blind_spot_grid",
     "body_circles",
     "crowd_without",

@@ -7,7 +7,7 @@
 Choice: our tracks are points in a metric world frame, not image boxes, so the "box" is a
 :data:`MOT_BOX_M` (0.5 m) square centred on the track's world position, in metres:
 ``bb_left = x - 0.25``, ``bb_top = y - 0.25`` (the box's lower-left corner in the world frame,
-y up), ``bb_width = bb_height = 0.5``; ``conf`` encodes the status (1 = confirmed, 0.5 = coasting,
+y up), ``bb_width = bb_height = 0.5``; ``conf`` encodes the status (1 = confirmed, 0.5 = coasting, 0.4 = bridged (offline),
 0.25 = tentative); ``x, y`` are the world position in metres (6 decimals) and ``z = -1``
 (MOTChallenge's "unused"). ``frame`` and ``id`` are written as given (the tracker's ids start at
 1; pass 1-based frames for MOTChallenge tools).
@@ -37,7 +37,7 @@ logger = logging.getLogger(__name__)
 #: Side of the square box written around each track position in MOT text, metres.
 MOT_BOX_M = 0.5
 #: MOT ``conf`` value per :class:`TrackStatus`.
-MOT_CONF = {TrackStatus.CONFIRMED: 1.0, TrackStatus.COASTING: 0.5, TrackStatus.BRIDGED: 0.5, TrackStatus.TENTATIVE: 0.25}
+MOT_CONF = {TrackStatus.CONFIRMED: 1.0, TrackStatus.COASTING: 0.5, TrackStatus.BRIDGED: 0.4, TrackStatus.TENTATIVE: 0.25}
 MOT_COLUMNS = ("frame", "id", "bb_left", "bb_top", "bb_width", "bb_height", "conf", "x", "y", "z")
 PARQUET_COLUMNS = ("frame", "t", "track_id", "x", "y", "vx", "vy", "status")
 

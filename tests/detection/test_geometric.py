@@ -187,7 +187,7 @@ def test_hermes_average_precision(repo_root, record_property):
     from socialfg.config import Config
     from socialfg.data import load_scene, temporal_split
     from socialfg.detection.metrics import detection_scores
-    from socialfg.evaluation.simulation import robot_frames
+    from socialfg.simulation import robot_frames
 
     path = repo_root / "data/raw/HERMES/Corridor-1D/uo-180-180-180.txt"
     if not path.is_file():

@@ -1,0 +1,10 @@
+"""socialfg.learning: the social model fitted on training data only, saved with its provenance."""
+from socialfg.learning.model import (
+                                     config_hash,
+                                     default_calibration,
+                                     learn_model,
+                                     learn_pooled_model,
+                                     provenance,
+)
+
+__all__ = ["config_hash", "default_calibration", "learn_model", "learn_pooled_model", "provenance"]

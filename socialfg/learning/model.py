@@ -1,0 +1,227 @@
+"""The social model, learned from training data only, saved as one object with its provenance.
+
+What is learned (each from the *training* split of a recording, or pooled over several):
+tie histograms (paper §Social Ties), the walkable prior, the calibration of q with its imputation
+gate (simulated robots in the training split: ground truth of the training split only), and the
+PCF baseline's statistics. :func:`learn_model` learns on one scene, :func:`learn_pooled_model` on
+several (the default model shipped with the package, :mod:`socialfg.learning.default`).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from socialfg.config import Config, to_dict
+from socialfg.data import eligible_agents, temporal_split
+from socialfg.evaluation.kde import occupancy_kde
+from socialfg.evaluation.metrics import hidden_people, occupancy_mse
+from socialfg.imputation import (
+    calibration_samples,
+    fit_calibration,
+    walkable_map,
+    walkable_on_grid,
+)
+from socialfg.imputation.gate import detected_density, fit_gate
+from socialfg.imputation.pcf import learn_pcf
+from socialfg.pipeline import impute_frame, tie_lookup
+from socialfg.simulation import FrameObservation, eval_frames, robot_frames
+from socialfg.ties import build_communities, dataset_ties, tie_model_from_samples
+from socialfg.ties.lookup import TieLookup
+from socialfg.types import (
+    Calibration,
+    Scene,
+    SocialModel,
+    TieModel,
+    Trajectories,
+    WalkableMap,
+)
+
+log = logging.getLogger(__name__)
+
+Progress = Callable[[str, int], Callable[[int], None]]
+GATE_HYPOTHESES = 3  # hypotheses per training frame when fitting the gate (the gain is their mean)
+PROVENANCE_VERSION = 1
+
+
+def _no_progress(stage: str, total: int) -> Callable[[int], None]:
+    return lambda n=1: None
+
+
+def code_version() -> str:
+    """The package version, plus the git commit when run from a source checkout."""
+    import subprocess
+    from importlib.metadata import PackageNotFoundError, version
+    from pathlib import Path
+
+    try:
+        v = version("socialfg")
+    except PackageNotFoundError:
+        v = "unknown"
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=5, check=False).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        sha = ""
+    return f"{v}+{sha}" if sha else v
+
+
+def config_hash(cfg: Config) -> str:
+    """16 hex digits of the SHA-256 of the resolved config (as JSON, sorted keys)."""
+    return hashlib.sha256(json.dumps(to_dict(cfg), sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def provenance(scenes: Sequence[Scene], *, cfg: Config, parts: Sequence[str]) -> dict[str, Any]:
+    """Where a model comes from: datasets (name, path), the split used, config hash, code version."""
+    return {"version": PROVENANCE_VERSION,
+            "datasets": [{"name": s.name, "path": s.path, "format": s.format} for s in scenes],
+            "split": {"part": "train", "train_fraction": cfg.data.train_fraction},
+            "learned": list(parts), "config_hash": config_hash(cfg), "seed": cfg.seed,
+            "code_version": code_version()}
+
+
+def default_calibration(cfg: Config) -> Calibration:
+    """The uncalibrated q (the paper's) with the config's target."""
+    return Calibration(label_radius_m=cfg.imputation.calibration_label_radius_m,
+                       target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
+
+
+@dataclass
+class _CalibrationData:
+    """Calibration samples and the kept frames for the gate, from simulated training robots."""
+
+    feats: list
+    labels: list
+    frames: list[tuple[int, FrameObservation]]
+    rng: np.random.Generator | None = None  # what the gate's fit draws from (after the samples')
+
+
+def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: WalkableMap | None, *,
+                      cfg: Config, rng: np.random.Generator, progress: Progress, robot_offset: int = 0
+                      ) -> _CalibrationData:
+    """Simulate robots in the training split and collect q's features against the hidden people.
+
+    ``robot_offset`` keeps robot ids of different scenes apart (the gate's bound is over robots).
+    """
+    r_pick, r_sim, r_sub = rng.spawn(3)
+    out = _CalibrationData([], [], [], r_sub)
+    elig = eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    if len(elig) == 0:
+        return out
+    radius = cfg.imputation.calibration_label_radius_m
+    robots = r_pick.choice(elig, size=min(cfg.imputation.calibration_robots, len(elig)), replace=False)
+    lookup = tie_lookup(ties, cfg)
+    frame_lists = [eval_frames(train, int(rid), cfg=cfg)[: cfg.imputation.calibration_frames] for rid in robots]
+    advance = progress("calibration", int(sum(len(f) for f in frame_lists)))
+    for rid, frames, r in zip(robots, frame_lists, r_sim.spawn(len(robots))):
+        for obs in robot_frames(train, scene.obstacles, int(rid), cfg=cfg, rng=r, frame_filter=frames):
+            det = obs.detections
+            comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+            hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
+            wmask = walkable_on_grid(walk, obs.blind.grid) if walk is not None else None
+            f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
+                                         robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,
+                                         label_radius_m=radius, rng=r_sub,
+                                         target=cfg.imputation.calibration_target,
+                                         kernel_sigma_m=cfg.evaluation.kernel_sigma_m,
+                                         context=cfg.imputation.context_features)
+            out.feats.append(f)
+            out.labels.append(lab)
+            out.frames.append((robot_offset + int(rid), replace(obs, scan=None, history=[], raw_detections=None)))
+            advance(1)
+    return out
+
+
+def _fit(data: _CalibrationData, ties: TieModel, walk: WalkableMap | None, *, cfg: Config,
+         rng: np.random.Generator) -> Calibration:
+    """The logistic map of q, then the imputation gate on the same frames."""
+    if not data.feats:
+        return default_calibration(cfg)
+    calib = fit_calibration(np.concatenate(data.feats, axis=0), np.concatenate(data.labels),
+                            label_radius_m=cfg.imputation.calibration_label_radius_m,
+                            target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
+    gate = fit_training_gate(data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg, rng=rng)
+    return replace(calib, gate_min_density=gate)
+
+
+def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialModel, lookup: TieLookup, *,
+                      cfg: Config, rng: np.random.Generator) -> float:
+    """The gate's density threshold from the MSE gain of imputing on training frames (imputation.gate);
+    ``frames`` are (simulated robot, frame) pairs: the robot is the unit of the confidence bound."""
+    sigma = cfg.evaluation.kernel_sigma_m
+    icfg = replace(cfg, imputation=replace(cfg.imputation, hypotheses=GATE_HYPOTHESES))
+    dens, gain, robots = [], [], []
+    for (rid, obs), r in zip(frames, rng.spawn(len(frames))):
+        robots.append(rid)
+        grid = obs.blind.grid
+        pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
+        mse0 = occupancy_mse(pi, occupancy_kde(obs.detections.pos, grid, sigma_m=sigma))
+        _, _, hyps = impute_frame(obs, model, lookup, cfg=icfg, rng=r, gate=False)
+        mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]), grid,
+                                                         sigma_m=sigma)) for h in hyps])
+        dens.append(detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m))
+        gain.append(mse0 - mse1)
+    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots))
+
+
+def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.random.Generator,
+                progress: Progress = _no_progress, pcf: bool = False) -> SocialModel:
+    """Tie histograms, walkable prior, calibration and gate (and, with ``pcf``, the PCF baseline's
+    target) from the training split ``train`` of ``scene`` only."""
+    delta, strong = dataset_ties(train, cfg=cfg.ties)
+    ties = tie_model_from_samples(delta, strong, cfg=cfg.ties)
+    walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
+            if cfg.imputation.use_walkable else None)
+    calib = default_calibration(cfg)
+    if cfg.imputation.calibrate:
+        data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=rng, progress=progress)
+        calib = _fit(data, ties, walk, cfg=cfg, rng=data.rng)
+    pcf_model = _learn_pcf(train, scene, cfg) if pcf else None
+    parts = ["ties", "walkable" if walk is not None else "", "calibration" if cfg.imputation.calibrate else "",
+             "pcf" if pcf else ""]
+    return SocialModel(ties, calib, walk, pcf=pcf_model,
+                       provenance=provenance([scene], cfg=cfg, parts=[p for p in parts if p]))
+
+
+def _learn_pcf(train: Trajectories, scene: Scene, cfg: Config):
+    return learn_pcf(train, cfg=cfg.pcf, cells_per_m=cfg.sensing.cells_per_m,
+                     walkable_dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
+
+
+ROBOT_ID_STRIDE = 10_000_000  # robot ids of different scenes never collide in the pooled gate
+
+
+def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.Generator,
+                       progress: Progress = _no_progress) -> SocialModel:
+    """One social model from the training splits of several recordings (the shipped default).
+
+    Choice: tie samples of every recording are pooled before the histograms (a recording with more
+    pairs weighs more); the calibration and gate are fitted on the pooled simulated training robots
+    of every recording; no walkable prior (it is a map of one scene's frame, meaningless for another
+    recording) and no PCF target (the PCF baseline needs the target scene's density).
+    """
+    if not scenes:
+        raise ValueError("learn_pooled_model: no scenes")
+    trains = [temporal_split(s.trajectories, cfg.data.train_fraction)[0] for s in scenes]
+    samples = [dataset_ties(tr, cfg=cfg.ties) for tr in trains]
+    ties = tie_model_from_samples(np.concatenate([d for d, _ in samples]), np.concatenate([s for _, s in samples]),
+                                  cfg=cfg.ties)
+    calib = default_calibration(cfg)
+    r_cal, r_gate = rng.spawn(2)
+    if cfg.imputation.calibrate:
+        data = _CalibrationData([], [], [])
+        for i, (scene, train, r) in enumerate(zip(scenes, trains, r_cal.spawn(len(scenes)))):
+            d = _calibration_data(train, scene, ties, None, cfg=cfg, rng=r, progress=progress,
+                                  robot_offset=i * ROBOT_ID_STRIDE)
+            data.feats += d.feats
+            data.labels += d.labels
+            data.frames += d.frames
+        calib = _fit(data, ties, None, cfg=cfg, rng=r_gate)
+    parts = ["ties", "calibration"] if cfg.imputation.calibrate else ["ties"]
+    return SocialModel(ties, calib, None, provenance=provenance(scenes, cfg=cfg, parts=parts))

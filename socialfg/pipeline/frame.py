@@ -1,0 +1,75 @@
+"""The robot side at one perceived scan: communities, q(x), Algorithm 1, and the graph refinement.
+
+Both the evaluation of simulated robots and the smoothing of recorded bags call these functions
+on a :class:`~socialfg.pipeline.robot.PerceivedFrame` (or anything with its fields); none of them
+reads ground truth.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from socialfg.config import Config
+from socialfg.imputation import impute, walkable_on_grid
+from socialfg.pipeline.robot import PerceivedFrame
+from socialfg.ties import build_communities
+from socialfg.ties.lookup import TieLookup
+from socialfg.types import SocialModel
+
+
+def tie_lookup(ties, cfg: Config) -> TieLookup:
+    """The imputation's cached tie rasters at the grid resolution and sensor model of ``cfg``."""
+    return TieLookup(ties, cells_per_m=cfg.sensing.cells_per_m, sensor_sigma_m=cfg.imputation.sensor_sigma_m)
+
+
+def impute_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, *, cfg: Config,
+                 rng: np.random.Generator, gate: bool | None = None):
+    """Alg. 1 lines 2-4 and the sampling at one frame: communities, territories, q and H hypotheses.
+
+    The imputation gate (``cfg.imputation.gate``, or ``gate`` if given) closed at this frame gives
+    H empty hypotheses (the detections alone).
+
+    Returns:
+        (communities, occupancy q before any virtual agent, hypotheses).
+    """
+    det = obs.detections
+    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+    wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
+    occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
+                       cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
+    return comm, occ, hyps
+
+
+def with_belief(obs: PerceivedFrame, tracker: str) -> PerceivedFrame:
+    """The frame as seen through an extra tracker's tracks (``obs.beliefs[tracker]``); ``obs`` itself
+    when that tracker did not run (the oracle detector has no tracker)."""
+    b = obs.beliefs.get(tracker)
+    if b is None:
+        return obs
+    return replace(obs, detections=b.detections, history=b.history, tie=b.tie, strong=b.strong)
+
+
+def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surfaces, *, cfg: Config,
+             rng: np.random.Generator, covariances: bool = False, tracker: str = "fg"):
+    """Method ``fg`` (or ``fg_offline``, ``tracker="fg_offline"``) at one frame: that tracker's
+    tracks (``obs.beliefs[tracker]``; the oracle's detections when no tracker ran), Alg. 1 on them,
+    each hypothesis refined in its graph (``graph.refine``; else Alg. 1's samples as they are).
+
+    Returns:
+        (the refined frame, the occupancy q before any virtual agent, timings in ms:
+        ``fg_imputation`` and ``graph``).
+    """
+    from socialfg.graph.hypotheses import RefinedFrame, refine_frame
+
+    t0 = time.perf_counter()
+    fobs = with_belief(obs, tracker)
+    comm, occ, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng)
+    t1 = time.perf_counter()
+    if cfg.graph.refine:
+        ref = refine_frame(fobs.history, fobs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
+                           r_max_m=cfg.ties.r_max_m, covariances=covariances)
+    else:
+        ref = RefinedFrame(fobs.detections.pos, fobs.detections.vel, list(hyps), 0.0)
+    return ref, occ, {"fg_imputation": 1e3 * (t1 - t0), "graph": 1e3 * (time.perf_counter() - t1)}
