@@ -22,7 +22,10 @@ EPILOG = """examples:
   socialfg ties --data data/raw/UCY/zara01/annotation.vsp --out out/zara01-ties
   socialfg occlusion --data data/raw/HERMES/Corridor-2D/bo-360-090-090.txt --robots 5
   socialfg bench
+  socialfg smooth --bag data/bags/uo-180_robot_176.bag --out out/smooth-bag        # a recorded robot (ROS1/ROS2)
+  socialfg smooth --bag run.bag --scan-topic /front/scan --odom-topic /odom --out out/run
   socialfg smooth --data data/raw/HERMES/Corridor-1D/uo-180-180-180.txt --robot-id 176 --out out/smooth
+  socialfg export-bag --data data/raw/HERMES/Corridor-1D/uo-180-180-180.txt --robot-id 176 --out out/bags
   socialfg train-detector --data data/raw/HERMES/Corridor-1D/uo-180-180-180.txt --out out/det.pt --scans 300 --epochs 1
 """
 
@@ -121,17 +124,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frame-stride", type=int, default=4, help="use every N-th frame of each robot")
     p.add_argument("--out", type=Path, default=None, help="write occlusion.json here")
 
-    p = sub.add_parser("smooth", formatter_class=_Formatter, help="run the tracker-imputer over a whole robot run",
-                       description="Replaces --robot-id by the robot for its whole recorded path, runs detector, "
-                                   "tracker, Algorithm 1 and the GTSAM refinement every evaluation period, and "
-                                   "writes the tracks (MOTChallenge-style and Parquet) and the refined, ranked "
-                                   "hypotheses with the virtual agents' marginal covariances (hypotheses.parquet).")
+    p = sub.add_parser("smooth", formatter_class=_Formatter, help="smooth a recorded robot run (a ROS bag) offline",
+                       description="Offline smoothing with hindsight of a whole robot run: detector, online "
+                                   "factor-graph tracker, then the offline smoother (tracklets broken by occlusion "
+                                   "re-linked with the future scans, smoothed in both directions), then q(x) and "
+                                   "H imputed crowds per scan on the smoothed tracks. Input: a ROS1 .bag or a ROS2 "
+                                   "bag folder (.db3/.mcap) with sensor_msgs/LaserScan (--bag), or a simulated "
+                                   "robot in a dataset (--data + --robot-id). Writes DIR/tracks.parquet and "
+                                   "tracks.txt (MOTChallenge), tracks_online.*, hypotheses.parquet, occupancy.npz, "
+                                   "summary.json, config.json and an animation of the robot's view.")
+    p.add_argument("--bag", type=Path, default=None,
+                   help="ROS1 .bag file, or ROS2 bag folder / .db3 / .mcap (read with rosbags, no ROS needed)")
+    p.add_argument("--scan-topic", default="/scan", help="sensor_msgs/LaserScan topic")
+    p.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic for the robot's pose (world = odom)")
+    p.add_argument("--tf", action="store_true",
+                   help="pose from /tf + /tf_static (odom -> base_link -> laser frame) instead of odometry")
+    p.add_argument("--max-scans", type=int, default=None, help="read only the first N scans")
+    p.add_argument("--data", type=Path, default=None,
+                   help="instead of --bag: a trajectory file whose --robot-id the simulated robot replaces")
+    p.add_argument("--format", default="auto", choices=["auto", "eth", "ucy", "hermes", "sdd", "csv"],
+                   help="--data file format")
+    p.add_argument("--homography", type=Path, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--robot-id", type=int, default=None, help="with --data: agent id replaced by the robot")
+    p.add_argument("--hypotheses", type=int, default=None, help="H, imputed crowds per scan")
+    p.add_argument("--ties", dest="ties_model", type=Path, default=None,
+                   help="social model .npz from 'socialfg ties' (default: the model shipped with socialfg for "
+                        "--bag, the data's own training split for --data)")
+    p.add_argument("--animation", choices=["gif", "mp4", "none"], default="gif", help="animation of the robot's view")
+    p.add_argument("--config", type=Path, default=None, help="TOML config file (see configs/default.toml)")
+    p.add_argument("--seed", type=int, default=None, help="root random seed (overrides the config)")
+    _add_detector_arg(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+
+    p = sub.add_parser("export-bag", formatter_class=_Formatter, help="write a simulated robot as ROS1/ROS2 bags",
+                       description="Simulates the robot replacing --robot-id for its whole path and writes its "
+                                   "scans (/scan), odometry (/odom), /tf and /tf_static as a ROS1 bag "
+                                   "(robot_ID.bag) and a ROS2 mcap bag (robot_ID_ros2/), plus the crowd's ground "
+                                   "truth (robot_ID_truth.csv), to replay in ROS tools or smooth with "
+                                   "'socialfg smooth --bag'.")
     _add_data_args(p)
     p.add_argument("--robot-id", type=int, required=True, help="agent id replaced by the robot")
-    p.add_argument("--hypotheses", type=int, default=None, help="H")
-    p.add_argument("--max-frames", type=int, default=None, help="cap on processed frames (0 = all)")
-    p.add_argument("--ties", dest="ties_model", type=Path, default=None, help="social model .npz")
-    _add_detector_arg(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
     p = sub.add_parser("train-detector", formatter_class=_Formatter, help="train the learned LiDAR person detector",
@@ -469,50 +501,55 @@ def cmd_impute(args: argparse.Namespace) -> int:
 
 
 def cmd_smooth(args: argparse.Namespace) -> int:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    from socialfg import api
+    from socialfg.errors import InputError
 
-    from socialfg.config import to_dict
-    from socialfg.evaluation.io import write_json
-    from socialfg.evaluation.perception import PerceptionLog, write_track_files
-    from socialfg.pipeline import fg_frame
-    from socialfg.simulation import eval_frames, robot_frames
-    from socialfg.graph.build import TieSurfaces
-    from socialfg.graph.tracker import GraphTracker
+    if (args.bag is None) == (args.data is None):
+        raise InputError("smooth: give either --bag PATH (a recorded robot) or --data FILE --robot-id ID "
+                         "(a simulated robot)")
+    cfg = _config(args)
+    progress = _progress_factory(args.quiet)
+    if args.bag is not None:
+        if args.robot_id is not None:
+            raise InputError("smooth: --robot-id goes with --data, not --bag")
+        model = api.load_model(args.ties_model)
+        summary = api.smooth_bag(args.bag, scan_topic=args.scan_topic, odom_topic=args.odom_topic, use_tf=args.tf,
+                                 model=model, cfg=cfg, out=args.out, progress=progress, animation=args.animation,
+                                 max_scans=args.max_scans)
+    else:
+        if args.robot_id is None:
+            raise InputError("smooth: --data needs --robot-id (the pedestrian the robot replaces)")
+        scene = _scene(args, cfg)
+        model = (api.load_model(args.ties_model) if args.ties_model is not None
+                 else _learned_model(scene, cfg, args.quiet))
+        summary = api.smooth_dataset(scene, args.robot_id, model=model, cfg=cfg, out=args.out, progress=progress,
+                                     animation=args.animation)
+    ms = summary["time_ms_per_scan"]
+    print(f"{summary['source']}: {summary['scans']} scans ({summary['duration_s']:.1f} s), "
+          f"{summary['people_tracked'][summary['tracks_from']]} people tracked ({summary['tracks_from']}), "
+          f"{summary['virtual_agents_per_hypothesis']:.1f} imputed per hypothesis; {summary['wall_time_s']:.1f} s "
+          f"({sum(ms.values()):.0f} ms per scan)")
+    print("wrote " + ", ".join(summary["written"]))
+    return 0
 
-    cfg, scene, _, model, lookup, r_sim, r_imp = _robot_run_setup(args)
-    traj = scene.trajectories
-    surfaces = TieSurfaces.from_model(model.ties)
-    tracker = GraphTracker.from_config(cfg, surfaces)
-    frames = eval_frames(traj, args.robot_id, cfg=cfg)
-    log = PerceptionLog()
-    cols: dict[str, list] = {k: [] for k in ("frame", "t", "rank", "h", "virtual", "x", "y", "vx", "vy",
-                                             "cov_xx", "cov_xy", "cov_yy", "error")}
-    advance = _progress_factory(args.quiet)("smooth", len(frames))
-    for obs, rr in zip(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
-                                    on_frame=log, extra_trackers={"fg": tracker}), r_imp.spawn(max(1, len(frames)))):
-        ref, _, _ = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rr, covariances=True)
-        for rank, h in enumerate(ref.hypotheses):
-            for v in range(len(h)):
-                for key, val in (("frame", obs.frame), ("t", obs.t), ("rank", rank), ("h", h.h), ("virtual", v),
-                                 ("x", h.pos[v, 0]), ("y", h.pos[v, 1]), ("vx", h.vel[v, 0]), ("vy", h.vel[v, 1]),
-                                 ("cov_xx", h.cov[v, 0, 0]), ("cov_xy", h.cov[v, 0, 1]), ("cov_yy", h.cov[v, 1, 1]),
-                                 ("error", h.error)):
-                    cols[key].append(val)
-        advance(1)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    if "fg" in log.trackers():
-        write_track_files({args.robot_id: log}, out, tracker="fg")
-    write_track_files({args.robot_id: log}, out)  # Vanilla-MOT's beside it, for comparison
-    tmp = out / ".hypotheses.parquet.tmp"
-    pq.write_table(pa.table(cols), tmp)
-    tmp.replace(out / "hypotheses.parquet")
-    write_json(out / "config.json", {"seed": cfg.seed, "robot_id": args.robot_id, "data_path": scene.path,
-                                     "config": to_dict(cfg)})
-    print(f"{scene.name}: robot {args.robot_id}, {len(frames)} frames, {len(cols['x'])} refined virtual agents; "
-          f"wrote {out}/tracks_fg.parquet (factor-graph tracker), tracks.parquet (Vanilla-MOT), tracks/, "
-          f"hypotheses.parquet, config.json")
+
+def _learned_model(scene, cfg, quiet: bool):
+    """The social model of ``scene``'s own training split (``--data`` without ``--ties``)."""
+    from socialfg.api import run_rngs
+    from socialfg.data import temporal_split
+    from socialfg.learning import learn_model
+
+    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    return learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=_progress_factory(quiet))
+
+
+def cmd_export_bag(args: argparse.Namespace) -> int:
+    from socialfg import api
+
+    cfg = _config(args)
+    scene = _scene(args, cfg)
+    written = api.export_bag(scene, args.robot_id, cfg=cfg, out=args.out)
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 
@@ -580,7 +617,7 @@ def main(argv: list[str] | None = None) -> int:
 
     handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "ties": cmd_ties,
                 "occlusion": cmd_occlusion, "impute": cmd_impute, "bench": cmd_bench,
-                "train-detector": cmd_train_detector, "smooth": cmd_smooth, "experiment": cmd_experiment}
+                "train-detector": cmd_train_detector, "smooth": cmd_smooth, "export-bag": cmd_export_bag, "experiment": cmd_experiment}
     try:
         return handlers[args.command](args)
     except InputError as exc:

@@ -202,6 +202,15 @@ class GraphConfig:
 
 
 @dataclass(frozen=True)
+class SmoothingConfig:
+    """A whole recording (``socialfg smooth``): which tracks the imputation uses and how often."""
+
+    offline: bool = True  # the offline smoother's tracks (hindsight, pipeline.smoother); false = the online fg tracker's
+    impute_period_s: float = 0.0  # impute every this many seconds (0 = every scan)
+    hypotheses: int = 0  # H per imputed scan; 0 = imputation.hypotheses
+
+
+@dataclass(frozen=True)
 class Config:
     data: DataConfig = field(default_factory=DataConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
@@ -213,6 +222,7 @@ class Config:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
     pcf: PcfConfig = field(default_factory=PcfConfig)
+    smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
     seed: int = 0
 
 
@@ -233,6 +243,7 @@ _POSITIVE = {
     "communities.knn_k", "communities.beta", "pcf.sigma_m", "pcf.r_min_m", "pcf.r_max_m", "pcf.r_step_m",
     "pcf.tolerance", "pcf.relax_factor", "pcf.max_failures", "pcf.max_darts", "pcf.train_frame_stride",
 }
+_NON_NEGATIVE = {"smoothing.impute_period_s", "smoothing.hypotheses"}
 _UNIT_INTERVAL = {"data.train_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence"}
 
 
@@ -282,6 +293,8 @@ def _validate(dotted: str, value: Any) -> None:
         raise ConfigError(f"config key '{dotted}': expected one of {_CHOICES[dotted]}, found {value!r}")
     if dotted in _POSITIVE and not value > 0:
         raise ConfigError(f"config key '{dotted}': expected > 0, found {value!r}")
+    if dotted in _NON_NEGATIVE and not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"config key '{dotted}': expected a finite value >= 0, found {value!r}")
     if dotted in _UNIT_INTERVAL and not 0 <= value <= 1:
         raise ConfigError(f"config key '{dotted}': expected a value in [0, 1], found {value!r}")
 

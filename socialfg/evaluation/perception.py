@@ -37,9 +37,9 @@ class PerceptionLog:
         n, m = len(rec.gt_id), len(rec.det_pos)
         self.gt.append(np.column_stack([np.full(n, f), rec.gt_id, rec.gt_pos, rec.in_range, rec.visible]))
         self.det.append(np.column_stack([np.full(m, f), rec.det_pos.reshape(m, 2), rec.det_score]))
-        self.trk.append(_track_rows(f, rec.track_id, rec.track_pos, rec.track_score))
+        self.trk.append(track_rows(f, rec.track_id, rec.track_pos, rec.track_score))
         for name, (tid, tpos, tscore) in rec.extra.items():
-            self.extra.setdefault(name, []).append(_track_rows(f, tid, tpos, tscore))
+            self.extra.setdefault(name, []).append(track_rows(f, tid, tpos, tscore))
 
     def arrays(self) -> dict[str, NDArray]:
         cat = lambda parts, w: np.concatenate(parts).reshape(-1, w) if parts else np.zeros((0, w))  # noqa: E731
@@ -73,7 +73,7 @@ class PerceptionLog:
         return log
 
 
-def _track_rows(f: int, track_id: NDArray, pos: NDArray, score: NDArray) -> NDArray:
+def track_rows(f: int, track_id: NDArray, pos: NDArray, score: NDArray) -> NDArray:
     k = len(track_id)
     return np.column_stack([np.full(k, f), track_id, np.asarray(pos).reshape(k, 2), score])
 

@@ -7,6 +7,8 @@ Methods (paper §Baselines, §Performance Evaluation):
 - ``ties``: detections plus the virtual agents of each hypothesis of Algorithm 1.
 - ``fg``: the tracks smoothed over the window in a GTSAM graph with their ties, plus each
   hypothesis' virtual agents re-optimised with tie and occlusion factors (``socialfg.graph``).
+- ``fg_offline``: as ``fg``, on the tracks of the offline smoother (:mod:`socialfg.pipeline.smoother`),
+  which reads every scan of the robot's run first (hindsight; never the ground truth).
 Ground truth enters only here, for scoring (and, on the *training* split, to fit the calibration).
 """
 from __future__ import annotations
@@ -42,9 +44,9 @@ from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.imputation import impute, walkable_on_grid
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
 from socialfg.learning import learn_model
-from socialfg.pipeline import fg_frame, tie_lookup
+from socialfg.pipeline import RobotPipeline, fg_frame, tie_lookup
 from socialfg.sensing import occlusion_classes
-from socialfg.simulation import FrameObservation, eval_frames, robot_frames
+from socialfg.simulation import FrameObservation, eval_frames, history_len, robot_frames, sample_period_s
 from socialfg.ties import build_communities, learn_tie_model
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import (
@@ -58,7 +60,7 @@ from socialfg.types import (
 
 log = logging.getLogger(__name__)
 
-METHODS = ("vanilla", "pcf", "ties", "fg")
+METHODS = ("vanilla", "pcf", "ties", "fg", "fg_offline")
 DENSITY_RADIUS_M = 3.0  # crowd density = people per m^2 within this radius of the robot
 
 # progress(stage, total) -> advance(n): the CLI passes tqdm bars, the library stays silent.
@@ -157,20 +159,45 @@ def _hypothesis_rows(method: str, base: dict[str, Any], agents: NDArray, hyps: l
 
 def _fg_rows(rows: list[dict[str, Any]], base: dict[str, Any], obs: FrameObservation, model: SocialModel,
              lookup: TieLookup, surfaces, pi: NDArray, unseen: NDArray, hidden: NDArray,
-             xent: tuple[NDArray, NDArray], *, cfg: Config, rng: np.random.Generator) -> dict[str, float]:
-    """Rows of method ``fg`` (:func:`fg_frame`); returns its timings."""
-    ref, _, times = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rng)
+             xent: tuple[NDArray, NDArray], *, cfg: Config, rng: np.random.Generator,
+             tracker: str = "fg") -> dict[str, float]:
+    """Rows of method ``fg`` or ``fg_offline`` (``tracker``; :func:`fg_frame`); returns its timings.
+    Its tracks that Vanilla-MOT does not hold count as guesses of the hidden people."""
+    ref, _, times = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rng, tracker=tracker)
+    if tracker != "fg":
+        times = {f"{k}_{tracker}": v for k, v in times.items()}
     kept = None
-    if "fg" in obs.beliefs and len(ref.agent_pos):
+    if tracker in obs.beliefs and len(ref.agent_pos):
         base_pos = obs.detections.pos
         if len(base_pos):
             d = np.linalg.norm(ref.agent_pos[:, None] - base_pos[None], axis=-1).min(axis=1)
             kept = ref.agent_pos[d > cfg.evaluation.match_radius_m]
         else:
             kept = ref.agent_pos
-    rows.extend(_hypothesis_rows("fg", base, ref.agent_pos, ref.hypotheses, pi, unseen, obs, hidden, xent, cfg=cfg,
-                                 kept=kept))
+    rows.extend(_hypothesis_rows(tracker, base, ref.agent_pos, ref.hypotheses, pi, unseen, obs, hidden, xent,
+                                 cfg=cfg, kept=kept))
     return times
+
+
+def _with_offline_beliefs(observations: list[FrameObservation], robot, plog: PerceptionLog, surfaces, *,
+                          cfg: Config, history: int) -> float:
+    """Method ``fg_offline``: the offline smoother over every scan of the run (never the ground
+    truth), its tracks logged for the MOT scores and attached to each observation as the belief
+    ``"fg_offline"``. Returns the smoother's ms per scan."""
+    from socialfg.evaluation.perception import track_rows
+    from socialfg.pipeline.recording import offline_beliefs, smooth_offline
+
+    if not robot.inputs:  # the oracle detector: no tracks to smooth
+        return 0.0
+    timing: dict[str, list[float]] = {}
+    smoothed = smooth_offline(robot.inputs, cfg=cfg, surfaces=surfaces, timing=timing)
+    plog.extra["fg_offline"] = [track_rows(f, tr.track_id, tr.pos, np.where(tr.status == 1, 1.0, 0.5))
+                                for f, tr in enumerate(smoothed)]
+    index = {fr: i for i, fr in enumerate(plog.frames)}
+    beliefs = offline_beliefs(smoothed, [index[o.frame] for o in observations], history_len=history, cfg=cfg)
+    for o in observations:
+        o.beliefs["fg_offline"] = beliefs[index[o.frame]]
+    return timing["smoother"][0]
 
 
 def evaluate_robot(
@@ -196,17 +223,26 @@ def evaluate_robot(
     reliab = [np.zeros(len(RELIABILITY_BINS) - 1) for _ in range(4)]  # sum q, positives, cells, sum pi_hidden
     if "pcf" in methods and pcf_model is None:
         raise InputError("method 'pcf' needs a PCF model (evaluate() learns it on the training split)")
+    off_rngs = iter(r_imp.spawn(max(1, len(frames))))
     plog = PerceptionLog()
     surfaces, extra = None, {}
-    if "fg" in methods:
+    offline = "fg_offline" in methods
+    if "fg" in methods or offline:
         from socialfg.graph.build import TieSurfaces
         from socialfg.graph.tracker import GraphTracker
 
         surfaces = TieSurfaces.from_model(model.ties)
         if cfg.graph.fg_tracker:
             extra["fg"] = GraphTracker.from_config(cfg, surfaces)
-    for obs in robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
-                            on_frame=plog, extra_trackers=extra):
+    history = history_len(cfg, sample_period_s(traj))
+    robot = RobotPipeline(cfg, history_len=history, trackers=extra, record=offline)
+    observations = robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
+                                on_frame=plog, pipeline=robot)
+    smoother_ms = 0.0
+    if offline:  # hindsight: every scan of the run first, then the frames
+        observations = list(observations)
+        smoother_ms = _with_offline_beliefs(observations, robot, plog, surfaces, cfg=cfg, history=history)
+    for obs in observations:
         times = dict(obs.timing_ms)
         det = obs.detections
         grid = obs.blind.grid
@@ -240,7 +276,7 @@ def evaluate_robot(
                                 sensor_sigma_m=cfg.imputation.sensor_sigma_m)
             times["pcf"] = 1e3 * (time.perf_counter() - tp)
             rows.extend(_hypothesis_rows("pcf", base, det.pos, hyps_p, pi, unseen, obs, hidden, xent, cfg=cfg))
-        if "ties" in methods or "fg" in methods:
+        if "ties" in methods or "fg" in methods or offline:
             t1 = time.perf_counter()
             comm = build_communities(det.pos, det.vel, obs.strong, grid, cfg=cfg.communities)
             t2 = time.perf_counter()
@@ -260,11 +296,16 @@ def evaluate_robot(
             if "fg" in methods:
                 times.update(_fg_rows(rows, base, obs, model, lookup, surfaces, pi, unseen, hidden, xent, cfg=cfg,
                                       rng=next(fg_rngs)))
+            if offline:
+                times["smoother"] = smoother_ms
+                times.update(_fg_rows(rows, base, obs, model, lookup, surfaces, pi, unseen, hidden, xent, cfg=cfg,
+                                      rng=next(off_rngs), tracker="fg_offline"))
             n_hid = int((hidden & in_range).sum())
             if best is None or n_hid > best.n_hidden:
                 best = Example(robot_id, obs, occ, hyps, hidden, n_hid)
         times["evaluation"] = 1e3 * (time.perf_counter() - t0) - sum(
-            times.get(k, 0.0) for k in ("imputation", "communities", "graph", "fg_imputation", "pcf"))
+            times.get(k, 0.0) for k in ("imputation", "communities", "graph", "fg_imputation", "pcf", "smoother",
+                                        "graph_fg_offline", "fg_imputation_fg_offline"))
         times["total"] = sum(times.values())
         for k, v in times.items():
             timing.setdefault(k, []).append(v)
@@ -349,7 +390,7 @@ def evaluate(
         raise InputError(f"{scene.path}: too few frames for a {cfg.data.train_fraction:.0%} train split")
     split_frame = int(test.frame.min())
     robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
-    if model is None and ("ties" in methods or "fg" in methods):
+    if model is None and ("ties" in methods or "fg" in methods or "fg_offline" in methods):
         model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress)
     elif model is None:
         model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())

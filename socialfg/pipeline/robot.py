@@ -138,6 +138,7 @@ class RobotPipeline:
         self.inputs: list[ScanInput] = []
         self.last_tracks: dict[str, Detections] = {}  # the latest believed agents, per tracker
         self.last_raw: Detections | None = None  # the detector's latest output
+        self.last_track_objects: dict[str, Tracks] = {}  # the latest Tracks, per tracker (not with the oracle)
 
     def perceive(self, scan: Scan, *, frame: int, want: bool = True,
                  oracle: Detections | None = None) -> PerceivedFrame | None:
@@ -166,7 +167,9 @@ class RobotPipeline:
             raw = self.detector.detect(scan)  # all scores: the detection metrics sweep the threshold
             t2 = time.perf_counter()
             kept = above_threshold(raw, cfg.detection.score_threshold)
-            believed = tracks_as_detections(self.tracker.step(kept, t=t, blind=blind))
+            tracks = self.tracker.step(kept, t=t, blind=blind)
+            self.last_track_objects["vanilla"] = tracks
+            believed = tracks_as_detections(tracks)
             t3 = time.perf_counter()
         self.last_raw = raw
         if self.record and kept is not None:
@@ -175,7 +178,9 @@ class RobotPipeline:
         self.last_tracks = {"vanilla": believed}
         for name, trk in self.extra.items():
             te = time.perf_counter()
-            now = tracks_as_detections(trk.step(kept, t=t, blind=blind))
+            tracks = trk.step(kept, t=t, blind=blind)
+            self.last_track_objects[name] = tracks
+            now = tracks_as_detections(tracks)
             self.extra_history[name].append(now)
             self.last_tracks[name] = now
             extra_ms[f"tracking_{name}"] = 1e3 * (time.perf_counter() - te)

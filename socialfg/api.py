@@ -1,0 +1,197 @@
+"""The public entry points behind the CLI: smooth a recording (a bag or a simulated robot), export a
+simulated robot as bags. Each wires a source -> the robot pipeline -> the writers of
+:mod:`socialfg.io.writers`; ``socialfg/cli.py`` only parses arguments and calls these.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from socialfg.config import Config, to_dict
+from socialfg.errors import InputError
+from socialfg.io.writers import write_hypotheses, write_json, write_occupancy, write_table, write_tracks
+from socialfg.pipeline.recording import Progress, RecordingEstimate, _no_progress, run_recording
+from socialfg.types import Obstacles, Scene, SocialModel
+
+DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "default.npz"
+ANIMATION_FORMATS = ("gif", "mp4", "none")
+
+
+def run_rngs(cfg: Config) -> list[np.random.Generator]:
+    """The three independent streams of a run from its seed: model learning, sensing, imputation."""
+    return np.random.default_rng(cfg.seed).spawn(3)
+
+
+def load_model(path: str | Path | None = None) -> SocialModel:
+    """The social model at ``path`` (made by ``socialfg ties``), or the one shipped with the package
+    (learned from every bundled recording; its provenance says which)."""
+    p = Path(path) if path is not None else DEFAULT_MODEL
+    if not p.exists():
+        raise InputError(f"--ties: no such file {p}" if path is not None else
+                         f"the default social model {p} is missing (reinstall socialfg or pass --ties)")
+    return SocialModel.load(p)
+
+
+def recording_config(cfg: Config, geometry) -> Config:
+    """``cfg`` with the sensing limits of a recording's scans (the blind-spot rule reads them)."""
+    fov = np.rad2deg(geometry.n_rays * geometry.angle_increment)
+    return replace(cfg, sensing=replace(cfg.sensing, n_rays=int(geometry.n_rays), fov_deg=float(min(fov, 360.0)),
+                                        range_min_m=float(geometry.range_min),
+                                        range_max_m=float(geometry.range_max)))
+
+
+def _frames_for_animation(rec, est: RecordingEstimate, truth=None):
+    from socialfg.plotting.animation import AnimationFrame
+
+    where = {int(j): k for k, j in enumerate(est.imputed.tolist())}
+    tracks = est.tracks[est.primary]
+    out = []
+    for i, scan in enumerate(rec.scans):
+        k = where.get(i)
+        tr = tracks[i]
+        hyp = est.hypotheses[k][0].pos if k is not None and est.hypotheses[k] else np.zeros((0, 2))
+        out.append(AnimationFrame(t=float(scan.t), robot_pose=np.asarray(scan.pose), scan_points=scan.points(),
+                                  track_pos=tr.pos, track_id=tr.track_id, track_state=tr.status,
+                                  occupancy=est.occupancy[k] if k is not None else None, imputed_pos=hyp,
+                                  gt_pos=truth.pos[i] if truth is not None else None))
+    return out
+
+
+def _track_scores(est: RecordingEstimate, truth, *, range_max_m: float) -> dict[str, Any]:
+    """MOTA, IDF1, HOTA of each tracker against everybody within sensor range (simulated robots)."""
+    from socialfg.tracking.metrics import MotScorer
+
+    out = {}
+    for name, per_scan in est.tracks.items():
+        m = MotScorer(hota=True)
+        for k, tr in enumerate(per_scan):
+            near = np.linalg.norm(truth.pos[k] - est.poses[k, :2], axis=1) <= range_max_m
+            m.add_frame(truth.ids[k][near], truth.pos[k][near], tr.track_id, tr.pos)
+        out[name] = m.summary()
+    return out
+
+
+def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, progress: Progress = _no_progress,
+                     animation: str = "gif", truth=None, obstacles: Obstacles | None = None,
+                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Smooth a :class:`~socialfg.io.bags.Recording` and write everything into ``out``.
+
+    Writes ``tracks.parquet``/``tracks.txt`` (the imputation's tracks: offline smoothed unless
+    ``smoothing.offline`` is false), ``tracks_online.parquet``/``.txt`` (the online factor-graph
+    tracker), ``hypotheses.parquet``, ``occupancy.npz``, ``summary.json``, ``config.json`` and an
+    animation (``animation.gif`` or ``.mp4``, or none).
+
+    Returns:
+        The ``summary.json`` content.
+    """
+    if animation not in ANIMATION_FORMATS:
+        raise InputError(f"--animation: expected one of {', '.join(ANIMATION_FORMATS)}, found {animation!r}")
+    out = Path(out)
+    cfg = recording_config(cfg, rec.geometry)
+    t0 = time.perf_counter()
+    est = run_recording(rec.scans, model, cfg=cfg, rng=run_rngs(cfg)[2], progress=progress, source=rec.source)
+    wall = time.perf_counter() - t0
+    written = write_tracks(out, est.tracks[est.primary], name="tracks")
+    if est.primary != "fg":
+        written += write_tracks(out, est.tracks["fg"], name="tracks_online")
+    written.append(write_hypotheses(out / "hypotheses.parquet", est.imputed, est.t[est.imputed], est.hypotheses))
+    written.append(write_occupancy(out / "occupancy.npz", est.imputed, est.t[est.imputed], est.occupancy))
+    summary: dict[str, Any] = {
+        "source": rec.source, "scan_topic": rec.scan_topic, "pose_source": rec.pose_source,
+        "geometry": {k: getattr(rec.geometry, k) for k in ("angle_min", "angle_max", "angle_increment", "range_min",
+                                                          "range_max", "n_rays", "frame_id")},
+        "scans": len(rec.scans), "duration_s": float(est.t[-1] - est.t[0]), "imputed_scans": int(len(est.imputed)),
+        "tracks_from": est.primary,
+        "people_tracked": {n: int(len(np.unique(np.concatenate([tr.track_id for tr in v])))) if v else 0
+                           for n, v in est.tracks.items()},
+        "virtual_agents_per_hypothesis": float(np.mean([len(h) for hs in est.hypotheses for h in hs]))
+        if any(est.hypotheses) else 0.0,
+        "time_ms_per_scan": {k: float(np.median(v)) for k, v in est.timing_ms.items()},
+        "wall_time_s": round(wall, 3), "seed": cfg.seed, "model": model.provenance, **(extra or {}),
+    }
+    if truth is not None:
+        summary["tracking"] = _track_scores(est, truth, range_max_m=cfg.sensing.range_max_m)
+    if animation != "none":
+        from socialfg.plotting.animation import write_animation
+
+        frames = _frames_for_animation(rec, est, truth)
+        written.append(write_animation(out / f"animation.{animation}", frames, fps=1.0 / max(1e-3, np.median(
+            np.diff(est.t))) if len(est.t) > 1 else 10.0, obstacles=obstacles, title=Path(rec.source).name))
+    written.append(write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg)}))
+    written.append(write_json(out / "summary.json", summary))
+    summary["written"] = [str(p) for p in written]
+    return summary
+
+
+def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = None, use_tf: bool = False,
+               model: SocialModel, cfg: Config, out: str | Path, progress: Progress = _no_progress,
+               animation: str = "gif", max_scans: int | None = None) -> dict[str, Any]:
+    """``socialfg smooth --bag``: read a ROS1/ROS2 bag, smooth it, write the results into ``out``."""
+    from socialfg.io.bags import read_bag
+
+    rec = read_bag(bag, scan_topic=scan_topic, odom_topic=odom_topic, use_tf=use_tf, max_scans=max_scans)
+    return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation)
+
+
+def simulated_robot(scene: Scene, robot_id: int, *, cfg: Config):
+    """The robot replacing ``robot_id`` in ``scene`` as a recording, with the crowd's ground truth."""
+    from socialfg.simulation.recording import simulated_recording
+
+    traj = scene.trajectories
+    if not np.any(traj.agent_id == robot_id):
+        lo, hi = int(traj.agent_id.min()), int(traj.agent_id.max())
+        raise InputError(f"robot id {robot_id} is not in {scene.path} (ids range {lo}..{hi})")
+    r_sim = run_rngs(cfg)[1]
+    return simulated_recording(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim,
+                               source=f"{Path(scene.path).name} robot {robot_id}")
+
+
+def smooth_dataset(scene: Scene, robot_id: int, *, model: SocialModel, cfg: Config, out: str | Path,
+                   progress: Progress = _no_progress, animation: str = "gif") -> dict[str, Any]:
+    """``socialfg smooth --data --robot-id``: the simulated robot's whole run, smoothed like a bag
+    (the same scans a bag from ``export-bag`` holds), scored against the crowd when written."""
+    rec, truth = simulated_robot(scene, robot_id, cfg=cfg)
+    return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation, truth=truth,
+                            obstacles=scene.obstacles, extra={"dataset": scene.name, "robot_id": robot_id})
+
+
+def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path) -> list[Path]:
+    """``socialfg export-bag``: the simulated robot's scans, odometry and /tf as a ROS1 bag
+    (``robot_<id>.bag``) and a ROS2 mcap bag (``robot_<id>_ros2/``), plus its crowd's ground truth
+    (``robot_<id>_truth.csv``: scan_index, t, frame, person_id, x, y)."""
+    from socialfg.io.bags import write_bag
+
+    rec, truth = simulated_robot(scene, robot_id, cfg=cfg)
+    out = Path(out)
+    written = []
+    for fmt, name in (("ros1", f"robot_{robot_id}.bag"), ("ros2", f"robot_{robot_id}_ros2")):
+        written.append(write_bag(out / name, scans=rec.scans, base_poses=rec.base_poses,
+                                 laser_offset=rec.laser_offset, geometry=rec.geometry, fmt=fmt,
+                                 laser_frame=rec.geometry.frame_id))
+    tab = truth.table()
+    tab["t"] = np.array([s.t for s in rec.scans])[tab["scan_index"]]
+    written.append(_write_csv(out / f"robot_{robot_id}_truth.csv", tab,
+                              ("scan_index", "t", "frame", "person_id", "x", "y")))
+    written.append(write_json(out / f"robot_{robot_id}.json", {
+        "dataset": scene.name, "data_path": scene.path, "robot_id": robot_id, "scans": len(rec.scans),
+        "scan_topic": "/scan", "odom_topic": "/odom", "seed": cfg.seed, "config": to_dict(cfg)}))
+    return written
+
+
+def _write_csv(path: Path, cols: dict[str, np.ndarray], order) -> Path:
+    from socialfg.io.writers import atomic_path
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "w") as fh:
+            fh.write(",".join(order) + "\n")
+            for row in zip(*(cols[k] for k in order)):
+                fh.write(",".join(f"{v:.6f}" if isinstance(v, (float, np.floating)) else str(v) for v in row) + "\n")
+    return path
+
+
+__all__ = ["export_bag", "load_model", "recording_config", "smooth_bag", "smooth_dataset", "smooth_recording",
+           "write_table"]
