@@ -11,19 +11,31 @@ from typing import Any
 
 import numpy as np
 
+from socialfg.api_scenes import (
+    evaluate_dataset,
+    impute_at,
+    learn_on_training_split,
+    learn_ties,
+    run_rngs,
+)
 from socialfg.config import Config, to_dict
 from socialfg.errors import InputError
-from socialfg.io.writers import write_hypotheses, write_json, write_occupancy, write_table, write_tracks
-from socialfg.pipeline.recording import Progress, RecordingEstimate, _no_progress, run_recording
+from socialfg.io.writers import (
+    write_hypotheses,
+    write_json,
+    write_occupancy,
+    write_tracks,
+)
+from socialfg.pipeline.recording import (
+    Progress,
+    RecordingEstimate,
+    _no_progress,
+    run_recording,
+)
 from socialfg.types import Obstacles, Scene, SocialModel
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "default.npz"
 ANIMATION_FORMATS = ("gif", "mp4", "none")
-
-
-def run_rngs(cfg: Config) -> list[np.random.Generator]:
-    """The three independent streams of a run from its seed: model learning, sensing, imputation."""
-    return np.random.default_rng(cfg.seed).spawn(3)
 
 
 def load_model(path: str | Path | None = None) -> SocialModel:
@@ -137,8 +149,10 @@ def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = Non
     return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation)
 
 
-def simulated_robot(scene: Scene, robot_id: int, *, cfg: Config):
-    """The robot replacing ``robot_id`` in ``scene`` as a recording, with the crowd's ground truth."""
+def simulated_robot(scene: Scene, robot_id: int, *, cfg: Config, max_scans: int | None = None,
+                    laser_offset=None):
+    """The robot replacing ``robot_id`` in ``scene`` as a recording, with the crowd's ground truth
+    (:func:`socialfg.simulation.recording.simulated_recording`)."""
     from socialfg.simulation.recording import simulated_recording
 
     traj = scene.trajectories
@@ -147,35 +161,40 @@ def simulated_robot(scene: Scene, robot_id: int, *, cfg: Config):
         raise InputError(f"robot id {robot_id} is not in {scene.path} (ids range {lo}..{hi})")
     r_sim = run_rngs(cfg)[1]
     return simulated_recording(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim,
-                               source=f"{Path(scene.path).name} robot {robot_id}")
+                               source=f"{Path(scene.path).name} robot {robot_id}", max_scans=max_scans,
+                               laser_offset=laser_offset)
 
 
 def smooth_dataset(scene: Scene, robot_id: int, *, model: SocialModel, cfg: Config, out: str | Path,
-                   progress: Progress = _no_progress, animation: str = "gif") -> dict[str, Any]:
+                   progress: Progress = _no_progress, animation: str = "gif",
+                   max_scans: int | None = None) -> dict[str, Any]:
     """``socialfg smooth --data --robot-id``: the simulated robot's whole run, smoothed like a bag
-    (the same scans a bag from ``export-bag`` holds), scored against the crowd when written."""
-    rec, truth = simulated_robot(scene, robot_id, cfg=cfg)
+    (the same scans a bag from ``export-bag`` holds), scored against the crowd (``tracking`` in
+    the summary: MOTA, IDF1, HOTA of every tracker against the people within sensor range)."""
+    rec, truth = simulated_robot(scene, robot_id, cfg=cfg, max_scans=max_scans)
     return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation, truth=truth,
                             obstacles=scene.obstacles, extra={"dataset": scene.name, "robot_id": robot_id})
 
 
-def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path) -> list[Path]:
+def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path, max_scans: int | None = None,
+               laser_offset=None, no_return: str = "inf", overwrite: bool = True) -> list[Path]:
     """``socialfg export-bag``: the simulated robot's scans, odometry and /tf as a ROS1 bag
     (``robot_<id>.bag``) and a ROS2 mcap bag (``robot_<id>_ros2/``), plus its crowd's ground truth
-    (``robot_<id>_truth.csv``: scan_index, t, frame, person_id, x, y)."""
+    (``robot_<id>_truth.csv``: scan_index, t, frame, person_id, x, y, visible_frac)."""
     from socialfg.io.bags import write_bag
 
-    rec, truth = simulated_robot(scene, robot_id, cfg=cfg)
+    rec, truth = simulated_robot(scene, robot_id, cfg=cfg, max_scans=max_scans, laser_offset=laser_offset)
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     written = []
     for fmt, name in (("ros1", f"robot_{robot_id}.bag"), ("ros2", f"robot_{robot_id}_ros2")):
         written.append(write_bag(out / name, scans=rec.scans, base_poses=rec.base_poses,
                                  laser_offset=rec.laser_offset, geometry=rec.geometry, fmt=fmt,
-                                 laser_frame=rec.geometry.frame_id))
+                                 laser_frame=rec.geometry.frame_id, no_return=no_return, overwrite=overwrite))
     tab = truth.table()
     tab["t"] = np.array([s.t for s in rec.scans])[tab["scan_index"]]
     written.append(_write_csv(out / f"robot_{robot_id}_truth.csv", tab,
-                              ("scan_index", "t", "frame", "person_id", "x", "y")))
+                              ("scan_index", "t", "frame", "person_id", "x", "y", "visible_frac")))
     written.append(write_json(out / f"robot_{robot_id}.json", {
         "dataset": scene.name, "data_path": scene.path, "robot_id": robot_id, "scans": len(rec.scans),
         "scan_topic": "/scan", "odom_topic": "/odom", "seed": cfg.seed, "config": to_dict(cfg)}))
@@ -193,5 +212,5 @@ def _write_csv(path: Path, cols: dict[str, np.ndarray], order) -> Path:
     return path
 
 
-__all__ = ["export_bag", "load_model", "recording_config", "smooth_bag", "smooth_dataset", "smooth_recording",
-           "write_table"]
+__all__ = ["evaluate_dataset", "export_bag", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
+           "recording_config", "run_rngs", "simulated_robot", "smooth_bag", "smooth_dataset", "smooth_recording"]

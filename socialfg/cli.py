@@ -9,7 +9,6 @@ import argparse
 import logging
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -139,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--odom-topic", default=None, help="nav_msgs/Odometry topic for the robot's pose (world = odom)")
     p.add_argument("--tf", action="store_true",
                    help="pose from /tf + /tf_static (odom -> base_link -> laser frame) instead of odometry")
-    p.add_argument("--max-scans", type=int, default=None, help="read only the first N scans")
+    p.add_argument("--max-scans", type=int, default=None, help="only the first N scans")
     p.add_argument("--data", type=Path, default=None,
                    help="instead of --bag: a trajectory file whose --robot-id the simulated robot replaces")
     p.add_argument("--format", default="auto", choices=["auto", "eth", "ucy", "hermes", "sdd", "csv"],
@@ -164,6 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "'socialfg smooth --bag'.")
     _add_data_args(p)
     p.add_argument("--robot-id", type=int, required=True, help="agent id replaced by the robot")
+    p.add_argument("--max-scans", type=int, default=None, help="only the first N scans of its path")
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
     p = sub.add_parser("train-detector", formatter_class=_Formatter, help="train the learned LiDAR person detector",
@@ -280,79 +280,22 @@ def _methods(text: str) -> tuple[str, ...]:
     return tuple(m.strip() for m in text.split(",") if m.strip())
 
 
-def _load_model(path: Path | None):
-    from socialfg.errors import InputError
-    from socialfg.types import SocialModel
-
-    if path is None:
-        return None
-    if not path.exists():
-        raise InputError(f"--ties: no such file {path}")
-    return SocialModel.load(path)
-
-
 def cmd_evaluate(args: argparse.Namespace, *, demo: bool = False) -> int:
-    from socialfg.config import to_dict
-    from socialfg.evaluation.io import write_json, write_rows_parquet
-    from socialfg.evaluation.runner import evaluate
+    from socialfg import api
     from socialfg.errors import InputError
 
     cfg = _config(args)
     if args.robots is not None and args.robots <= 0:
         raise InputError(f"--robots: expected a positive integer, found {args.robots}")
     scene = _scene(args, cfg)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
-    res = evaluate(scene, cfg=cfg, methods=_methods(args.methods), n_robots=args.robots,
-                   robot_ids=_robot_ids(args.robot_ids), model=_load_model(getattr(args, "ties_model", None)),
-                   progress=_progress_factory(args.quiet), cache_dir=out / "cache")
-    res.summary["wall_time_s"] = round(time.time() - t0, 2)
-    write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg)})
-    write_json(out / "summary.json", res.summary)
-    write_rows_parquet(out / "frames.parquet", res.rows)
-    from socialfg.evaluation.perception import write_track_files
-
-    write_track_files(res.perception, out)
-    if any("fg" in log.trackers() for log in res.perception.values()):
-        write_track_files(res.perception, out, tracker="fg")
-    if res.model is not None:
-        res.model.save(out / "model.npz")
-    if demo or not getattr(args, "no_figures", False):
-        _write_figures(out, res, scene)
-    _print_table(res.summary)
-    print(f"wrote {out}/summary.json, frames.parquet, tracks.parquet, tracks/, config.json"
-          + (", report.png" if res.example else ""))
+    model = api.load_model(args.ties_model) if getattr(args, "ties_model", None) is not None else None
+    summary, written = api.evaluate_dataset(scene, cfg=cfg, out=args.out, methods=_methods(args.methods),
+                                            n_robots=args.robots, robot_ids=_robot_ids(args.robot_ids), model=model,
+                                            progress=_progress_factory(args.quiet),
+                                            figures=demo or not getattr(args, "no_figures", False))
+    _print_table(summary)
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
-
-
-def _write_figures(out: Path, res, scene) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from socialfg.plotting import report as rp
-
-    methods = res.summary["methods"]
-    table = {m: {"MSE": v["mse"], "MSE unseen": v["mse_unseen"], "recall": v["hidden_recall"],
-                 "precision": v["hidden_precision"] if v["hidden_precision"] is not None else float("nan")}
-             for m, v in methods.items()}
-    ex = res.example
-    if ex is not None:
-        o = ex.obs
-        visible = ~ex.hidden
-        rp.write_report_figure(
-            out / "report.png", scan=o.scan, blind=o.blind, gt_pos=o.gt_pos, gt_visible=visible,
-            detections=o.detections, occ=ex.occupancy, hypotheses=ex.hypotheses[:3], gt_hidden=ex.hidden,
-            obstacles=scene.obstacles, robot_pos=o.robot_pos, mse_table=table,
-            title=f"{scene.name}: robot {ex.robot}, frame {o.frame}")
-    rows = [{"robot": r["robot"], "density": r["density_mean"], "method": m, "mse": v["mse"]}
-            for r in res.per_robot for m, v in r["methods"].items()]
-    if rows:
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(6, 4))
-        rp.plot_mse_per_robot(fig.add_subplot(1, 1, 1), rows)
-        rp.save_figure(fig, out / "mse_per_robot.png")
 
 
 def _print_table(summary: dict[str, Any]) -> None:
@@ -366,51 +309,26 @@ def _print_table(summary: dict[str, Any]) -> None:
 
 
 def cmd_ties(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from socialfg.config import to_dict
-    from socialfg.data import temporal_split
-    from socialfg.evaluation.io import write_json
-    from socialfg.learning import learn_model
-    from socialfg.ties import tie_entropies
+    from socialfg import api
 
     cfg = _config(args)
     if args.no_calibration:
         from socialfg.config import merge_config
         cfg = merge_config(cfg, {"imputation": {"calibrate": False}})
     scene = _scene(args, cfg)
-    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
-    model = learn_model(train, scene, cfg=cfg, rng=np.random.default_rng(cfg.seed),
-                        progress=_progress_factory(args.quiet))
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.npz")
-    ent = tie_entropies(model.ties)
-    info = {"dataset": scene.name, "data_path": scene.path, "seed": cfg.seed, "config": to_dict(cfg),
-            "n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent, "entropy": ent,
-            "calibration": {"a": model.calibration.a, "b": model.calibration.b}}
-    write_json(out / "ties.json", info)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
-    from socialfg.plotting import plot_tie_model, save_figure
-
-    fig = Figure(figsize=(9, 4.5))
-    plot_tie_model(fig, model.ties, title=scene.name, entropies=ent)
-    save_figure(fig, out / "ties.png")
-    print(f"{scene.name}: {model.ties.n_strong} strong / {model.ties.n_absent} absent tie samples; "
+    info, written = api.learn_ties(scene, cfg=cfg, out=args.out, progress=_progress_factory(args.quiet))
+    ent = info["entropy"]
+    print(f"{scene.name}: {info['n_strong']} strong / {info['n_absent']} absent tie samples; "
           f"normalised entropy strong {ent['strong']:.3f}, absent {ent['absent']:.3f}")
-    print(f"wrote {out}/model.npz, ties.json, ties.png")
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 
 def cmd_occlusion(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from socialfg.evaluation.io import write_json
     from socialfg.data import eligible_agents as eligible_robots
+    from socialfg.evaluation.io import write_json
     from socialfg.sensing import occlusion_classes, scene_occlusion
 
     cfg = _config(args)
@@ -428,75 +346,17 @@ def cmd_occlusion(args: argparse.Namespace) -> int:
     return 0
 
 
-def _robot_run_setup(args: argparse.Namespace):
-    """Shared by ``impute`` and ``smooth``: config, scene, the robot id checked, the social model
-    (``--ties`` or learned on the training split) and its tie lookup, and the rngs of the run."""
-    import numpy as np
-
-    from socialfg.data import temporal_split
-    from socialfg.errors import InputError
-    from socialfg.learning import learn_model
-    from socialfg.pipeline import tie_lookup
+def cmd_impute(args: argparse.Namespace) -> int:
+    from socialfg import api
 
     cfg = _config(args)
     scene = _scene(args, cfg)
-    traj = scene.trajectories
-    if not np.any(traj.agent_id == args.robot_id):
-        raise InputError(f"robot id {args.robot_id} is not in {scene.path}")
-    train, test = temporal_split(traj, cfg.data.train_fraction)
-    r_model, r_sim, r_imp = np.random.default_rng(cfg.seed).spawn(3)
-    model = _load_model(args.ties_model) or learn_model(train, scene, cfg=cfg, rng=r_model,
-                                                         progress=_progress_factory(args.quiet))
-    return cfg, scene, test, model, tie_lookup(model.ties, cfg), r_sim, r_imp
-
-
-def cmd_impute(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from socialfg.errors import InputError
-    from socialfg.evaluation.io import write_json
-    from socialfg.evaluation.metrics import hidden_people
-    from socialfg.pipeline import impute_frame
-    from socialfg.simulation import robot_frames
-
-    cfg, scene, test, model, lookup, r_sim, r_imp = _robot_run_setup(args)
-    traj = scene.trajectories
-    frames = traj.frame[traj.agent_id == args.robot_id]
-    frame = args.frame
-    if frame is None:
-        tf = frames[frames >= test.frame.min()] if len(test) else frames
-        frame = int(tf[len(tf) // 2]) if len(tf) else int(frames[len(frames) // 2])
-    if frame not in set(frames.tolist()):
-        raise InputError(f"--frame {frame}: robot {args.robot_id} is not present then "
-                         f"(its frames run {frames.min()}..{frames.max()})")
-    obs = next(robot_frames(traj, scene.obstacles, args.robot_id, cfg=cfg, rng=r_sim,
-                            frame_filter=np.array([frame])))
-    det = obs.detections
-    _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=r_imp)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    arrays = {"q": occ.q, "grid_origin": occ.grid.origin, "cells_per_m": occ.grid.cells_per_m,
-              "detections": det.pos, "robot_pos": obs.robot_pos}
-    for h in hyps:
-        arrays[f"hyp{h.h}_pos"] = h.pos
-        arrays[f"hyp{h.h}_vel"] = h.vel
-    tmp = out / ".hypotheses.tmp.npz"
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(out / "hypotheses.npz")
-    write_json(out / "config.json", {"seed": cfg.seed, "robot_id": args.robot_id, "frame": frame})
-    hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from socialfg.plotting import report as rp
-
-    rp.write_report_figure(out / "impute.png", scan=obs.scan, blind=obs.blind, gt_pos=obs.gt_pos,
-                           gt_visible=~hidden, detections=det, occ=occ, hypotheses=hyps[:3], gt_hidden=hidden,
-                           obstacles=scene.obstacles, robot_pos=obs.robot_pos, mse_table={},
-                           title=f"{scene.name}: robot {args.robot_id}, frame {frame}")
-    print(f"frame {frame}: {len(det)} detected, {int(hidden.sum())} hidden; virtual agents per hypothesis: "
-          + ", ".join(str(len(h)) for h in hyps))
-    print(f"wrote {out}/hypotheses.npz, impute.png")
+    model = api.load_model(args.ties_model) if args.ties_model is not None else None
+    info, written = api.impute_at(scene, args.robot_id, frame=args.frame, model=model, cfg=cfg, out=args.out,
+                                  progress=_progress_factory(args.quiet))
+    print(f"frame {info['frame']}: {info['n_detected']} detected, {info['n_hidden']} hidden; virtual agents per "
+          "hypothesis: " + ", ".join(str(n) for n in info["n_virtual"]))
+    print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 
@@ -521,9 +381,9 @@ def cmd_smooth(args: argparse.Namespace) -> int:
             raise InputError("smooth: --data needs --robot-id (the pedestrian the robot replaces)")
         scene = _scene(args, cfg)
         model = (api.load_model(args.ties_model) if args.ties_model is not None
-                 else _learned_model(scene, cfg, args.quiet))
+                 else api.learn_on_training_split(scene, cfg=cfg, progress=_progress_factory(args.quiet)))
         summary = api.smooth_dataset(scene, args.robot_id, model=model, cfg=cfg, out=args.out, progress=progress,
-                                     animation=args.animation)
+                                     animation=args.animation, max_scans=args.max_scans)
     ms = summary["time_ms_per_scan"]
     print(f"{summary['source']}: {summary['scans']} scans ({summary['duration_s']:.1f} s), "
           f"{summary['people_tracked'][summary['tracks_from']]} people tracked ({summary['tracks_from']}), "
@@ -533,22 +393,12 @@ def cmd_smooth(args: argparse.Namespace) -> int:
     return 0
 
 
-def _learned_model(scene, cfg, quiet: bool):
-    """The social model of ``scene``'s own training split (``--data`` without ``--ties``)."""
-    from socialfg.api import run_rngs
-    from socialfg.data import temporal_split
-    from socialfg.learning import learn_model
-
-    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
-    return learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=_progress_factory(quiet))
-
-
 def cmd_export_bag(args: argparse.Namespace) -> int:
     from socialfg import api
 
     cfg = _config(args)
     scene = _scene(args, cfg)
-    written = api.export_bag(scene, args.robot_id, cfg=cfg, out=args.out)
+    written = api.export_bag(scene, args.robot_id, cfg=cfg, out=args.out, max_scans=args.max_scans)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
 

@@ -123,13 +123,16 @@ def test_ties_occlusion_impute_commands(tmp_path, repo_root):
         assert z["q"].shape == (128, 128) and 0 <= z["q"].min() and z["q"].max() <= 1
         assert {"hyp0_pos", "hyp1_pos", "hyp2_pos"} <= set(z.files)
     r = run_cli("-q", "smooth", "--data", HERMES, "--robot-id", "30", "--ties", str(out / "model.npz"),
-                "--hypotheses", "2", "--max-frames", "3", "--out", str(tmp_path / "sm"), cwd=repo_root)
+                "--hypotheses", "2", "--max-scans", "30", "--animation", "none", "--out", str(tmp_path / "sm"),
+                cwd=repo_root)
     assert r.returncode == 0, r.stderr
     hyp = pq.read_table(tmp_path / "sm" / "hypotheses.parquet")
-    assert {"frame", "rank", "h", "x", "y", "cov_xx", "cov_xy", "cov_yy", "error"} <= set(hyp.column_names)
-    assert (tmp_path / "sm" / "tracks" / "robot_30.txt").exists()
-    fg = pq.read_table(tmp_path / "sm" / "tracks_fg.parquet")  # the factor-graph tracker's tracks
-    assert fg.num_rows > 0 and (tmp_path / "sm" / "tracks" / "robot_30_fg.txt").exists()
+    assert {"scan_index", "rank", "h", "x", "y", "cov_xx", "cov_xy", "cov_yy", "error"} <= set(hyp.column_names)
+    assert set(hyp.column("h").to_pylist()) <= {0, 1}
+    for name in ("tracks", "tracks_online"):  # the offline smoother's tracks, the online fg tracker's
+        tab = pq.read_table(tmp_path / "sm" / f"{name}.parquet")
+        assert tab.num_rows > 0 and (tmp_path / "sm" / f"{name}.txt").exists()
+    assert "wrote" in r.stdout and "animation" not in r.stdout
     r = run_cli("impute", "--data", HERMES, "--robot-id", "30", "--frame", "1", "--ties", str(out / "model.npz"),
                 "--out", str(tmp_path / "imp2"), cwd=repo_root)
     assert r.returncode == 2 and "--frame 1" in r.stderr

@@ -130,7 +130,7 @@ def perception_scores(logs: list[PerceptionLog], *, detector: str) -> dict[str, 
     """
     det_frames = []
     names = sorted({n for log in logs for n in log.trackers()}, key=lambda n: (n != "vanilla", n))
-    mot_all = {n: MotScorer() for n in names}
+    mot_all = {n: MotScorer(hota=True) for n in names}
     mot_vis = {n: MotScorer() for n in names}
     for r, log in enumerate(logs):
         a = log.arrays()

@@ -1,0 +1,182 @@
+"""Entry points on a dataset (a recorded crowd): evaluate simulated robots, learn the social model,
+impute at one robot frame. The CLI commands ``evaluate``/``demo``, ``ties`` and ``impute`` call
+these; they return what they wrote, and nothing else is written."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from socialfg.config import Config, to_dict
+from socialfg.errors import InputError
+from socialfg.io.writers import atomic_path, write_json, write_table
+from socialfg.pipeline.recording import Progress, _no_progress
+from socialfg.types import Scene, SocialModel
+
+
+def run_rngs(cfg: Config) -> list[np.random.Generator]:
+    """The three independent streams of a run from its seed: model learning, sensing, imputation."""
+    return np.random.default_rng(cfg.seed).spawn(3)
+
+
+def learn_on_training_split(scene: Scene, *, cfg: Config, progress: Progress = _no_progress) -> SocialModel:
+    """The social model of ``scene``'s own training split (:func:`socialfg.learning.learn_model`)."""
+    from socialfg.data import temporal_split
+    from socialfg.learning import learn_model
+
+    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    return learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress)
+
+
+def evaluate_dataset(scene: Scene, *, cfg: Config, out: str | Path, methods: tuple[str, ...],
+                     n_robots: int | None = None, robot_ids: list[int] | None = None,
+                     model: SocialModel | None = None, progress: Progress = _no_progress,
+                     figures: bool = True) -> tuple[dict[str, Any], list[Path]]:
+    """``socialfg evaluate``: :func:`socialfg.evaluation.runner.evaluate` (resumable from
+    ``out/cache``), then ``summary.json``, ``frames.parquet``, the track files, ``model.npz``,
+    ``config.json`` and (``figures``) ``report.png`` and ``mse_per_robot.png`` into ``out``."""
+    from socialfg.evaluation.io import write_rows_parquet
+    from socialfg.evaluation.perception import write_track_files
+    from socialfg.evaluation.runner import evaluate
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=n_robots, robot_ids=robot_ids, model=model,
+                   progress=progress, cache_dir=out / "cache")
+    res.summary["wall_time_s"] = round(time.time() - t0, 2)
+    written = [write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg), "methods": list(methods)}),
+               write_json(out / "summary.json", res.summary), write_rows_parquet(out / "frames.parquet", res.rows)]
+    trackers = sorted({n for log in res.perception.values() for n in log.trackers()})
+    for name in trackers:
+        write_track_files(res.perception, out, tracker=name)
+        written.append(out / ("tracks.parquet" if name == "vanilla" else f"tracks_{name}.parquet"))
+    if trackers:
+        written.append(out / "tracks")
+    if res.model is not None:
+        res.model.save(out / "model.npz")
+        written.append(out / "model.npz")
+    if figures:
+        written += _evaluation_figures(out, res, scene)
+    return res.summary, written
+
+
+def _evaluation_figures(out: Path, res, scene: Scene) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from socialfg.plotting import report as rp
+
+    written = []
+    table = {m: {"MSE": v["mse"], "MSE unseen": v["mse_unseen"], "recall": v["hidden_recall"],
+                 "precision": v["hidden_precision"] if v["hidden_precision"] is not None else float("nan")}
+             for m, v in res.summary["methods"].items()}
+    ex = res.example
+    if ex is not None:
+        o = ex.obs
+        rp.write_report_figure(
+            out / "report.png", scan=o.scan, blind=o.blind, gt_pos=o.gt_pos, gt_visible=~ex.hidden,
+            detections=o.detections, occ=ex.occupancy, hypotheses=ex.hypotheses[:3], gt_hidden=ex.hidden,
+            obstacles=scene.obstacles, robot_pos=o.robot_pos, mse_table=table,
+            title=f"{scene.name}: robot {ex.robot}, frame {o.frame}")
+        written.append(out / "report.png")
+    rows = [{"robot": r["robot"], "density": r["density_mean"], "method": m, "mse": v["mse"]}
+            for r in res.per_robot for m, v in r["methods"].items()]
+    if rows:
+        fig = Figure(figsize=(6, 4))
+        rp.plot_mse_per_robot(fig.add_subplot(1, 1, 1), rows)
+        rp.save_figure(fig, out / "mse_per_robot.png")
+        written.append(out / "mse_per_robot.png")
+    return written
+
+
+def learn_ties(scene: Scene, *, cfg: Config, out: str | Path,
+               progress: Progress = _no_progress) -> tuple[dict[str, Any], list[Path]]:
+    """``socialfg ties``: the social model of the training split (with the PCF baseline's target),
+    saved with its provenance as ``model.npz``, plus ``ties.json`` and ``ties.png``."""
+    import matplotlib
+
+    from socialfg.data import temporal_split
+    from socialfg.learning import learn_model
+    from socialfg.ties import tie_entropies
+
+    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    model = learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress, pcf=True)
+    out = Path(out)
+    model.save(out / "model.npz")
+    ent = tie_entropies(model.ties)
+    info = {"dataset": scene.name, "data_path": scene.path, "seed": cfg.seed, "config": to_dict(cfg),
+            "n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent, "entropy": ent,
+            "calibration": {"a": model.calibration.a, "b": model.calibration.b,
+                            "context": list(model.calibration.context),
+                            "gate_min_density": model.calibration.gate_min_density},
+            "provenance": model.provenance}
+    written = [out / "model.npz", write_json(out / "ties.json", info)]
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from socialfg.plotting import plot_tie_model, save_figure
+
+    fig = Figure(figsize=(9, 4.5))
+    plot_tie_model(fig, model.ties, title=scene.name, entropies=ent)
+    save_figure(fig, out / "ties.png")
+    written.append(out / "ties.png")
+    return info, written
+
+
+def impute_at(scene: Scene, robot_id: int, *, frame: int | None, model: SocialModel | None, cfg: Config,
+              out: str | Path, progress: Progress = _no_progress) -> tuple[dict[str, Any], list[Path]]:
+    """``socialfg impute``: run the simulated robot to ``frame`` (default: the middle of its test-split
+    path), impute there, write ``hypotheses.npz`` (q, detections, each hypothesis) and ``impute.png``."""
+    from socialfg.data import temporal_split
+    from socialfg.evaluation.metrics import hidden_people
+    from socialfg.pipeline import impute_frame, tie_lookup
+    from socialfg.simulation import robot_frames
+
+    traj = scene.trajectories
+    if not np.any(traj.agent_id == robot_id):
+        raise InputError(f"robot id {robot_id} is not in {scene.path}")
+    _, test = temporal_split(traj, cfg.data.train_fraction)
+    model = model if model is not None else learn_on_training_split(scene, cfg=cfg, progress=progress)
+    _, r_sim, r_imp = run_rngs(cfg)
+    frames = traj.frame[traj.agent_id == robot_id]
+    if frame is None:
+        tf = frames[frames >= test.frame.min()] if len(test) else frames
+        frame = int(tf[len(tf) // 2]) if len(tf) else int(frames[len(frames) // 2])
+    if frame not in set(frames.tolist()):
+        raise InputError(f"--frame {frame}: robot {robot_id} is not present then "
+                         f"(its frames run {frames.min()}..{frames.max()})")
+    obs = next(robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=np.array([frame])))
+    det = obs.detections
+    _, occ, hyps = impute_frame(obs, model, tie_lookup(model.ties, cfg), cfg=cfg, rng=r_imp)
+    out = Path(out)
+    arrays = {"q": occ.q, "grid_origin": occ.grid.origin, "cells_per_m": occ.grid.cells_per_m,
+              "detections": det.pos, "robot_pos": obs.robot_pos}
+    for h in hyps:
+        arrays[f"hyp{h.h}_pos"] = h.pos
+        arrays[f"hyp{h.h}_vel"] = h.vel
+    with atomic_path(out / "hypotheses.npz", ".npz") as tmp:
+        np.savez_compressed(tmp, **arrays)
+    written = [out / "hypotheses.npz",
+               write_json(out / "config.json", {"seed": cfg.seed, "robot_id": robot_id, "frame": frame,
+                                                "config": to_dict(cfg)})]
+    hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from socialfg.plotting import report as rp
+
+    rp.write_report_figure(out / "impute.png", scan=obs.scan, blind=obs.blind, gt_pos=obs.gt_pos,
+                           gt_visible=~hidden, detections=det, occ=occ, hypotheses=hyps[:3], gt_hidden=hidden,
+                           obstacles=scene.obstacles, robot_pos=obs.robot_pos, mse_table={},
+                           title=f"{scene.name}: robot {robot_id}, frame {frame}")
+    written.append(out / "impute.png")
+    info = {"frame": frame, "n_detected": len(det), "n_hidden": int(hidden.sum()), "n_virtual": [len(h) for h in hyps]}
+    return info, written
+
+
+__all__ = ["evaluate_dataset", "impute_at", "learn_on_training_split", "learn_ties", "run_rngs", "write_table"]
