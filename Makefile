@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/socialfg demo --out out/demo
+	MPLBACKEND=Agg $(BIN)/socialfg smooth --bag data/bags/uo-180_robot_176.bag --odom-topic /odom --out out/demo/bag
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q

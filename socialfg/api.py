@@ -11,13 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from socialfg.api_scenes import (
-    evaluate_dataset,
-    impute_at,
-    learn_on_training_split,
-    learn_ties,
-    run_rngs,
-)
+from socialfg.api_scenes import (evaluate_dataset, impute_at, learn_on_training_split, learn_ties,  # noqa: F401
+                                 occlusion_severity, run_rngs)
 from socialfg.config import Config, to_dict
 from socialfg.errors import InputError
 from socialfg.io.writers import (
@@ -212,5 +207,5 @@ def _write_csv(path: Path, cols: dict[str, np.ndarray], order) -> Path:
     return path
 
 
-__all__ = ["evaluate_dataset", "export_bag", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
+__all__ = ["evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
            "recording_config", "run_rngs", "simulated_robot", "smooth_bag", "smooth_dataset", "smooth_recording"]

@@ -179,4 +179,22 @@ def impute_at(scene: Scene, robot_id: int, *, frame: int | None, model: SocialMo
     return info, written
 
 
-__all__ = ["evaluate_dataset", "impute_at", "learn_on_training_split", "learn_ties", "run_rngs", "write_table"]
+def occlusion_severity(scene: Scene, *, cfg: Config, robots: int, frame_stride: int,
+                       out: str | Path | None = None) -> tuple[dict[str, Any], list[Path]]:
+    """``socialfg occlusion``: robots drawn (seeded) among everybody, each in-range person classified
+    by the fraction of its rays occluded (paper §Occlusion Severity); ``out/occlusion.json``."""
+    from socialfg.data import eligible_agents
+    from socialfg.sensing import occlusion_classes, scene_occlusion
+
+    rng = np.random.default_rng(cfg.seed)
+    elig = eligible_agents(scene.trajectories, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    ids = rng.choice(elig, size=min(robots, len(elig)), replace=False) if len(elig) else []
+    occ = scene_occlusion(scene.trajectories, scene.obstacles, [int(i) for i in ids], cfg=cfg.sensing,
+                          frame_stride=frame_stride)
+    result = {"dataset": scene.name, "robots": [int(i) for i in ids], "n_samples": int(len(occ)),
+              **occlusion_classes(occ)}
+    written = [write_json(Path(out) / "occlusion.json", result)] if out is not None else []
+    return result, written
+
+
+__all__ = ["occlusion_severity", "evaluate_dataset", "impute_at", "learn_on_training_split", "learn_ties", "run_rngs", "write_table"]

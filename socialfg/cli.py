@@ -325,24 +325,17 @@ def cmd_ties(args: argparse.Namespace) -> int:
 
 
 def cmd_occlusion(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from socialfg.data import eligible_agents as eligible_robots
-    from socialfg.evaluation.io import write_json
-    from socialfg.sensing import occlusion_classes, scene_occlusion
+    from socialfg import api
 
     cfg = _config(args)
     scene = _scene(args, cfg)
-    rng = np.random.default_rng(cfg.seed)
-    elig = eligible_robots(scene.trajectories, min_duration_s=cfg.evaluation.min_robot_duration_s)
-    ids = rng.choice(elig, size=min(args.robots, len(elig)), replace=False) if len(elig) else []
-    occ = scene_occlusion(scene.trajectories, scene.obstacles, [int(i) for i in ids], cfg=cfg.sensing,
-                          frame_stride=args.frame_stride)
-    classes = occlusion_classes(occ)
-    result = {"dataset": scene.name, "robots": [int(i) for i in ids], "n_samples": int(len(occ)), **classes}
-    print(" ".join(f"{k}={v:.3f}" for k, v in classes.items()) + f"  ({len(occ)} person-frames, {scene.name})")
-    if args.out is not None:
-        write_json(Path(args.out) / "occlusion.json", result)
+    result, written = api.occlusion_severity(scene, cfg=cfg, robots=args.robots, frame_stride=args.frame_stride,
+                                             out=args.out)
+    classes = {k: result[k] for k in ("fully_visible", "partially_occluded", "largely_occluded", "fully_occluded")}
+    print(" ".join(f"{k}={v:.3f}" for k, v in classes.items()) + f"  ({result['n_samples']} person-frames, "
+          f"{scene.name})")
+    if written:
+        print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 

@@ -208,6 +208,7 @@ class SmoothingConfig:
     offline: bool = True  # the offline smoother's tracks (hindsight, pipeline.smoother); false = the online fg tracker's
     impute_period_s: float = 0.0  # impute every this many seconds (0 = every scan)
     hypotheses: int = 0  # H per imputed scan; 0 = imputation.hypotheses
+    recording_walkable: bool = True  # a model without a walkable prior gets the recording's own (tracked positions)
 
 
 @dataclass(frozen=True)

@@ -77,10 +77,21 @@ def config_hash(cfg: Config) -> str:
     return hashlib.sha256(json.dumps(to_dict(cfg), sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def _portable(path: str) -> str:
+    """A dataset path relative to the source checkout when inside it (no home folders in models)."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        return str(Path(path).resolve().relative_to(root))
+    except ValueError:
+        return Path(path).name
+
+
 def provenance(scenes: Sequence[Scene], *, cfg: Config, parts: Sequence[str]) -> dict[str, Any]:
     """Where a model comes from: datasets (name, path), the split used, config hash, code version."""
     return {"version": PROVENANCE_VERSION,
-            "datasets": [{"name": s.name, "path": s.path, "format": s.format} for s in scenes],
+            "datasets": [{"name": s.name, "path": _portable(s.path), "format": s.format} for s in scenes],
             "split": {"part": "train", "train_fraction": cfg.data.train_fraction},
             "learned": list(parts), "config_hash": config_hash(cfg), "seed": cfg.seed,
             "code_version": code_version()}
@@ -100,6 +111,7 @@ class _CalibrationData:
     labels: list
     frames: list[tuple[int, FrameObservation]]
     rng: np.random.Generator | None = None  # what the gate's fit draws from (after the samples')
+    walks: list = None  # the walkable prior of each kept frame (None = the model's)
 
 
 def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: WalkableMap | None, *,
@@ -110,7 +122,7 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
     ``robot_offset`` keeps robot ids of different scenes apart (the gate's bound is over robots).
     """
     r_pick, r_sim, r_sub = rng.spawn(3)
-    out = _CalibrationData([], [], [], r_sub)
+    out = _CalibrationData([], [], [], r_sub, [])
     elig = eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
     if len(elig) == 0:
         return out
@@ -134,6 +146,7 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
             out.feats.append(f)
             out.labels.append(lab)
             out.frames.append((robot_offset + int(rid), replace(obs, scan=None, history=[], raw_detections=None)))
+            out.walks.append(walk)
             advance(1)
     return out
 
@@ -146,23 +159,27 @@ def _fit(data: _CalibrationData, ties: TieModel, walk: WalkableMap | None, *, cf
     calib = fit_calibration(np.concatenate(data.feats, axis=0), np.concatenate(data.labels),
                             label_radius_m=cfg.imputation.calibration_label_radius_m,
                             target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
-    gate = fit_training_gate(data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg, rng=rng)
+    gate = fit_training_gate(data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg, rng=rng,
+                             walks=data.walks)
     return replace(calib, gate_min_density=gate)
 
 
 def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialModel, lookup: TieLookup, *,
-                      cfg: Config, rng: np.random.Generator) -> float:
+                      cfg: Config, rng: np.random.Generator, walks: list | None = None) -> float:
     """The gate's density threshold from the MSE gain of imputing on training frames (imputation.gate);
-    ``frames`` are (simulated robot, frame) pairs: the robot is the unit of the confidence bound."""
+    ``frames`` are (simulated robot, frame) pairs: the robot is the unit of the confidence bound;
+    ``walks`` the walkable prior of each frame (default: the model's)."""
     sigma = cfg.evaluation.kernel_sigma_m
     icfg = replace(cfg, imputation=replace(cfg.imputation, hypotheses=GATE_HYPOTHESES))
     dens, gain, robots = [], [], []
-    for (rid, obs), r in zip(frames, rng.spawn(len(frames))):
+    walks = walks if walks else [model.walkable] * len(frames)
+    for (rid, obs), r, walk in zip(frames, rng.spawn(len(frames)), walks):
         robots.append(rid)
         grid = obs.blind.grid
         pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
         mse0 = occupancy_mse(pi, occupancy_kde(obs.detections.pos, grid, sigma_m=sigma))
-        _, _, hyps = impute_frame(obs, model, lookup, cfg=icfg, rng=r, gate=False)
+        m = model if walk is model.walkable else replace(model, walkable=walk)
+        _, _, hyps = impute_frame(obs, m, lookup, cfg=icfg, rng=r, gate=False)
         mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]), grid,
                                                          sigma_m=sigma)) for h in hyps])
         dens.append(detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m))
@@ -203,8 +220,10 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
 
     Choice: tie samples of every recording are pooled before the histograms (a recording with more
     pairs weighs more); the calibration and gate are fitted on the pooled simulated training robots
-    of every recording; no walkable prior (it is a map of one scene's frame, meaningless for another
-    recording) and no PCF target (the PCF baseline needs the target scene's density).
+    of every recording, each with its own scene's walkable prior; the model itself carries no
+    walkable prior (a map of one scene's frame, meaningless for another recording: a recording
+    brings its own, :func:`socialfg.pipeline.recording.recording_walkable`) and no PCF target
+    (the PCF baseline needs the target scene's density).
     """
     if not scenes:
         raise ValueError("learn_pooled_model: no scenes")
@@ -215,13 +234,16 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     calib = default_calibration(cfg)
     r_cal, r_gate = rng.spawn(2)
     if cfg.imputation.calibrate:
-        data = _CalibrationData([], [], [])
+        data = _CalibrationData([], [], [], None, [])
         for i, (scene, train, r) in enumerate(zip(scenes, trains, r_cal.spawn(len(scenes)))):
-            d = _calibration_data(train, scene, ties, None, cfg=cfg, rng=r, progress=progress,
+            walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
+                    if cfg.imputation.use_walkable else None)
+            d = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r, progress=progress,
                                   robot_offset=i * ROBOT_ID_STRIDE)
             data.feats += d.feats
             data.labels += d.labels
             data.frames += d.frames
+            data.walks += d.walks
         calib = _fit(data, ties, None, cfg=cfg, rng=r_gate)
     parts = ["ties", "calibration"] if cfg.imputation.calibrate else ["ties"]
     return SocialModel(ties, calib, None, provenance=provenance(scenes, cfg=cfg, parts=parts))

@@ -6,7 +6,8 @@ Offline smoothing of a recorded run (``socialfg smooth``, a bag or a simulated r
    (detector -> Vanilla-MOT and the online factor-graph tracker);
 2. the offline smoother (:mod:`socialfg.pipeline.smoother`) over the whole run: tracklets broken by
    occlusion re-linked with the future scans, and smoothed in both directions;
-3. at every imputed scan, Algorithm 1 on the smoothed tracks (their tie classes from the last t_c
+3. without a walkable prior in the model, the recording's own (:func:`recording_walkable`);
+4. at every imputed scan, Algorithm 1 on the smoothed tracks (their tie classes from the last t_c
    seconds of smoothed positions) and each hypothesis refined in its graph
    (:func:`~socialfg.pipeline.frame.fg_frame`).
 
@@ -26,7 +27,7 @@ from socialfg.errors import InputError
 from socialfg.pipeline.frame import fg_frame, tie_lookup
 from socialfg.pipeline.robot import Belief, PerceivedFrame, RobotPipeline, ScanInput, belief_from_history, \
     tracks_as_detections
-from socialfg.types import Hypothesis, OccupancyGrid, Scan, SocialModel, Tracks
+from socialfg.types import Hypothesis, OccupancyGrid, Scan, SocialModel, Tracks, TrackStatus
 
 Advance = Callable[[int], None]
 Progress = Callable[[str, int], Advance]
@@ -91,6 +92,24 @@ def offline_beliefs(smoothed: Sequence[Tracks], indices: Sequence[int], *, histo
     return out
 
 
+def recording_walkable(tracks: Sequence[Tracks], *, cfg: Config):
+    """Where people walked in this recording, known with hindsight: the positions of every track at
+    the scans where it was detected, dilated by ``imputation.walkable_dilate_m``
+    (:func:`socialfg.imputation.walkable_map`, no walls known). None without any detected track.
+
+    Choice: a model pooled over other recordings carries no walkable prior (each is a map of its
+    own scene's frame); the recording supplies its own, as a dataset's training split does.
+    Calibrated models are fitted with their scene's walkable prior, so q sees the same kind of mask.
+    """
+    from socialfg.imputation import walkable_map
+
+    pos = [tr.pos[tr.status == TrackStatus.CONFIRMED] for tr in tracks]
+    pos = np.concatenate(pos) if pos else np.zeros((0, 2))
+    if len(pos) == 0:
+        return None
+    return walkable_map(pos, dilate_m=cfg.imputation.walkable_dilate_m)
+
+
 def imputed_indices(t: NDArray, *, cfg: Config) -> NDArray:
     """(J,) scans to impute: after t_c seconds of history, one every ``smoothing.impute_period_s``
     (0 = every scan)."""
@@ -105,7 +124,7 @@ def imputed_indices(t: NDArray, *, cfg: Config) -> NDArray:
 
 def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng: np.random.Generator,
                   progress: Progress = _no_progress, source: str = "recording") -> RecordingEstimate:
-    """Steps 1-3 of the module docstring over ``scans`` (time order, sensor poses in the world).
+    """Steps 1-4 of the module docstring over ``scans`` (time order, sensor poses in the world).
 
     Args:
         scans: the recording; ``cfg.sensing`` must describe their range limits (the blind-spot rule).
@@ -144,6 +163,10 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
         tracks["fg_offline"] = smooth_offline(robot.inputs, cfg=cfg, surfaces=surfaces, progress=progress,
                                               timing=timing)
         primary = "fg_offline"
+    if model.walkable is None and cfg.imputation.use_walkable and cfg.smoothing.recording_walkable:
+        from dataclasses import replace
+
+        model = replace(model, walkable=recording_walkable(tracks[primary], cfg=cfg))
     idx = imputed_indices(t, cfg=cfg)
     beliefs = offline_beliefs(tracks[primary], idx, history_len=hist, cfg=cfg)
     lookup = tie_lookup(model.ties, cfg)
