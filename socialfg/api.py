@@ -27,7 +27,7 @@ from socialfg.pipeline.recording import (
     _no_progress,
     run_recording,
 )
-from socialfg.types import Obstacles, Scene, SocialModel
+from socialfg.types import Obstacles, Scene, SocialModel, TrackStatus
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "default.npz"
 ANIMATION_FORMATS = ("gif", "mp4", "none")
@@ -90,7 +90,8 @@ def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, p
     Writes ``tracks.parquet``/``tracks.txt`` (the imputation's tracks: offline smoothed unless
     ``smoothing.offline`` is false), ``tracks_online.parquet``/``.txt`` (the online factor-graph
     tracker), ``hypotheses.parquet``, ``occupancy.npz``, ``summary.json``, ``config.json`` and an
-    animation (``animation.gif`` or ``.mp4``, or none).
+    animation (``animation.gif`` or ``.mp4``, or none) with ``animation_frame.png`` (the scan with
+    the most bridged tracks).
 
     Returns:
         The ``summary.json`` content.
@@ -123,11 +124,16 @@ def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, p
     if truth is not None:
         summary["tracking"] = _track_scores(est, truth, range_max_m=cfg.sensing.range_max_m)
     if animation != "none":
-        from socialfg.plotting.animation import write_animation
+        from socialfg.plotting.animation import write_animation, write_frame_png
 
         frames = _frames_for_animation(rec, est, truth)
-        written.append(write_animation(out / f"animation.{animation}", frames, fps=1.0 / max(1e-3, np.median(
-            np.diff(est.t))) if len(est.t) > 1 else 10.0, obstacles=obstacles, title=Path(rec.source).name))
+        fps = 1.0 / max(1e-3, float(np.median(np.diff(est.t)))) if len(est.t) > 1 else 10.0
+        title = Path(rec.source).name
+        written.append(write_animation(out / f"animation.{animation}", frames, fps=fps, obstacles=obstacles,
+                                       title=title))
+        bridged = [int(np.sum(f.track_state == TrackStatus.BRIDGED)) for f in frames]
+        written.append(write_frame_png(out / "animation_frame.png", frames, index=int(np.argmax(bridged)),
+                                       obstacles=obstacles, title=title))
     written.append(write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg)}))
     written.append(write_json(out / "summary.json", summary))
     summary["written"] = [str(p) for p in written]

@@ -192,6 +192,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=30, help="frames to time")
     p.add_argument("--hypotheses", type=int, default=10, help="H")
     p.add_argument("--min-people", type=int, default=30, help="people within 8 m required per frame")
+    p.add_argument("--bag", type=Path, default=None,
+                   help="instead: time 'smooth --bag' end to end on this bag (e.g. data/bags/uo-180_robot_176.bag, "
+                        "240 scans), one core")
+    p.add_argument("--scan-topic", default="/scan", help="with --bag: the LaserScan topic")
+    p.add_argument("--odom-topic", default="/odom", help="with --bag: the Odometry topic ('' = none)")
     p.add_argument("--config", type=Path, default=None, help="TOML config file")
     p.add_argument("--seed", type=int, default=0, help="seed")
     _add_detector_arg(p)
@@ -428,8 +433,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from socialfg.evaluation.bench import run_bench
 
     cfg = _config(args)
-    result = run_bench(args.data, cfg=cfg, n_frames=args.frames, hypotheses=args.hypotheses,
-                       min_people=args.min_people)
+    if args.bag is not None:
+        from socialfg.evaluation.bench import run_smooth_bench
+
+        result = run_smooth_bench(args.bag, cfg=cfg, scan_topic=args.scan_topic, odom_topic=args.odom_topic or None)
+    else:
+        result = run_bench(args.data, cfg=cfg, n_frames=args.frames, hypotheses=args.hypotheses,
+                           min_people=args.min_people)
     print(json.dumps(result, indent=2))
     return 0
 

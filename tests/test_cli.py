@@ -16,7 +16,7 @@ def run_cli(*args, cwd):
 
 
 @pytest.mark.parametrize("command", ["demo", "evaluate", "impute", "ties", "occlusion", "bench", "smooth",
-                                     "train-detector", "experiment"])
+                                     "export-bag", "train-detector", "experiment"])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as ei:
         main([command, "--help"])
@@ -158,3 +158,36 @@ def test_unknown_experiment_is_a_one_line_error(capsys):
     assert main(["experiment", "fig_nope"]) == 2
     err = capsys.readouterr().err
     assert "unknown experiment 'fig_nope'" in err and "fig_mse" in err and "Traceback" not in err
+
+
+REAL_BAG = "data/real-scans/leg_tracker/positive_3_extracted.bag"
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--bag", "missing.bag"], "missing.bag"),
+    (["--bag", REAL_BAG, "--scan-topic", "/scan"], "/training_scan"),  # lists the LaserScan topics there
+    (["--bag", REAL_BAG, "--scan-topic", "/leg_cluster_positions"], "PoseArray"),
+    (["--bag", REAL_BAG, "--scan-topic", "/training_scan", "--odom-topic", "/odom"], "/odom"),
+    (["--bag", REAL_BAG, "--scan-topic", "/training_scan", "--tf"], "frame"),
+    (["--bag", REAL_BAG, "--data", HERMES], "either --bag"),
+    ([], "either --bag"),
+    (["--data", HERMES], "--robot-id"),
+    (["--bag", REAL_BAG, "--scan-topic", "/training_scan", "--detector", "oracle"], "oracle"),
+    (["--bag", REAL_BAG, "--scan-topic", "/training_scan", "--ties", "nope.npz"], "nope.npz"),
+], ids=["missing", "no-topic", "wrong-type", "no-odom", "no-tf", "both", "neither", "no-robot", "oracle", "no-model"])
+def test_smooth_bag_user_mistakes_are_one_line(args, needle, tmp_path, repo_root):
+    out = tmp_path / "o"
+    r = run_cli("-q", "smooth", *args, "--out", str(out), cwd=repo_root)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("socialfg: error:") and needle in lines[0], r.stderr
+    assert not out.exists() or not any(out.iterdir())  # nothing written
+
+
+def test_smooth_bag_corrupted_file_is_one_line(tmp_path, repo_root):
+    bad = tmp_path / "cut.bag"
+    data = (repo_root / REAL_BAG).read_bytes()
+    bad.write_bytes(data[: len(data) // 2])
+    r = run_cli("-q", "smooth", "--bag", str(bad), "--scan-topic", "/training_scan", "--out", str(tmp_path / "o"),
+                cwd=repo_root)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "cut.bag" in r.stderr, r.stderr

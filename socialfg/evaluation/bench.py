@@ -114,3 +114,22 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
         "paper_reference_ms": {"lidar": 90, "blind_spot_map": 100, "imputation_per_hypothesis": 31, "total": 231},
         "machine": platform.processor() or platform.machine(),
     }
+
+
+def run_smooth_bench(bag: str | Path, *, cfg: Config, scan_topic: str = "/scan",
+                     odom_topic: str | None = "/odom") -> dict[str, Any]:
+    """``socialfg smooth --bag`` end to end (default model, no animation) on one core: wall time,
+    scans, and the median ms per scan of each stage (``summary.json``'s ``time_ms_per_scan``)."""
+    import tempfile
+
+    from socialfg import api
+
+    model = api.load_model()
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        s = api.smooth_bag(bag, scan_topic=scan_topic, odom_topic=odom_topic, model=model, cfg=cfg, out=out,
+                           animation="none")
+        wall = time.perf_counter() - t0
+    return {"bag": str(bag), "scans": s["scans"], "wall_s": round(wall, 2), "ms_per_scan": round(1e3 * wall / s["scans"], 1),
+            "stages_ms_per_scan": {k: round(v, 2) for k, v in s["time_ms_per_scan"].items()},
+            "people_tracked": s["people_tracked"], "machine": platform.processor() or platform.machine()}
