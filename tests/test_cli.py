@@ -88,7 +88,7 @@ def test_evaluate_end_to_end(tmp_path, repo_root):
     for key in ["detection", "tracking", "tracking_visible"]:
         assert key in s
     assert set(s["detection"]) == {"detector", "ap_0.3", "ap_0.5", "peak_f1"} and s["detection"]["detector"] == "learned"
-    assert set(s["tracking"]["vanilla"]) == {"mota", "motp", "idf1", "id_switches"}
+    assert set(s["tracking"]["vanilla"]) == {"mota", "motp", "idf1", "id_switches", "hota", "deta", "assa"}
     mot = (out / "tracks" / f"robot_{s['robots'][0]}.txt").read_text().splitlines()
     assert mot and all(len(line.split(",")) == 10 for line in mot)
     assert pq.read_table(out / "tracks.parquet").num_rows == sum(

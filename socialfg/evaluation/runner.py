@@ -395,9 +395,10 @@ def evaluate(
     elif model is None:
         model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())
     pcf_model = None
-    if "pcf" in methods:
-        pcf_model = learn_pcf(train, cfg=cfg.pcf, cells_per_m=cfg.sensing.cells_per_m,
-                              walkable_dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
+    if "pcf" in methods:  # the model's own PCF target (a 'socialfg ties' model), else this training split's
+        pcf_model = model.pcf if model.pcf is not None else learn_pcf(
+            train, cfg=cfg.pcf, cells_per_m=cfg.sensing.cells_per_m, walkable_dilate_m=cfg.imputation.walkable_dilate_m,
+            obstacles=scene.obstacles)
     key = _config_hash(cfg, {"methods": list(methods), "path": scene.path,
                              "calib": [model.calibration.a, model.calibration.b, model.calibration.gate_min_density,
                                        *model.calibration.context]})

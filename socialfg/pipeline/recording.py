@@ -197,11 +197,12 @@ def smooth_offline(inputs: Sequence[ScanInput], *, cfg: Config, surfaces, progre
                    timing: dict[str, list[float]] | None = None) -> list[Tracks]:
     """The offline smoother (:class:`~socialfg.pipeline.smoother.OfflineSmoother`) over a run's
     recorded scan inputs: one smoothed :class:`Tracks` per scan."""
-    from socialfg.pipeline.smoother import OfflineSmoother, SmootherInput
+    from socialfg.pipeline.smoother import OfflineConfig, OfflineSmoother, SmootherInput
 
     t0 = time.perf_counter()
     steps = [SmootherInput(s.t, s.detections, s.blind) for s in inputs]
-    out = OfflineSmoother(cfg, cfg.offline, surfaces).smooth(steps, progress=progress("smoother", len(steps)))
+    offline = getattr(cfg, "offline", None) or OfflineConfig()
+    out = OfflineSmoother(cfg, offline, surfaces).smooth(steps, progress=progress("smoother", len(steps)))
     if timing is not None:
         timing["smoother"] = [1e3 * (time.perf_counter() - t0) / max(1, len(steps))]
     return out

@@ -82,6 +82,7 @@ def test_another_geometry_with_a_mounted_laser_tracks_the_visible_people(setting
         found += int((d[in_view].min(axis=1) <= 0.5).sum())
         n_tracks += len(pos)
         near_person += int((d.min(axis=0) <= 0.5).sum()) if len(pos) else 0
+    print(f"270 deg bag: {found}/{seen} in-view people tracked, {near_person}/{n_tracks} tracks near a person")
     assert seen > 200
     assert found / seen >= 0.7, (found, seen)
     assert near_person / n_tracks >= 0.8, (near_person, n_tracks)
