@@ -7,8 +7,8 @@ rejects unknown keys (naming the nearest valid one), wrong types and out-of-rang
 from __future__ import annotations
 
 import dataclasses
-import math
 import difflib
+import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -201,6 +201,71 @@ class GraphConfig:
             raise ConfigError(f"config key 'graph.lm_max_iter': expected an integer, found {self.lm_max_iter!r}")
 
 
+_OFFLINE_INTEGER_FIELDS = ("flow_passes", "link_min_hits", "min_hits", "lm_max_iter")
+
+
+@dataclass(frozen=True)
+class OfflineConfig:
+    """Settings of the offline smoother.
+
+    Tuned values were chosen on HERMES *training-split* robots only (``experiments/dev_offline.py
+    score --split train``: 3 robots x <= 200 frames each of uo-180, uo-300 and bo-360-090); the
+    bracket gives the mean IDF1 gain over the online fg tracker, in points, of the alternatives
+    (final defaults: +7.3), measured at the final settings unless marked with the tuning stage's
+    base. Untuned values say why they were picked.
+    """
+
+    # 1. tracklets
+    tracklet_qc: float = 0.02  # m^2/s^3, CV process noise, = graph.motion_qc (first design: 0.5 was 4 points worse)
+    tracklet_sigma_m: float = 0.2  # m, the gate's detection noise (0.1: -2.8, 0.15: -0.7, 0.25: -1.3; coast 2 s base)
+    tracklet_gate_chi2: float = 9.21  # 2 dof, 99 % (6: -3.5 at sigma 0.1; 13.8: -0.2 at sigma 0.15)
+    tracklet_max_miss_s: float = 0.3  # s, first pass: short, pure tracklets to measure the flow from (not tuned)
+    tracklet_max_in_view_s: float = 0.5  # s, ends after this long predicted in seen-free space (0.25: -1.0, 1: -0.2)
+    init_vel_std_mps: float = 1.0  # m/s, velocity std of a new tracklet (a walking speed; not tuned)
+    flow_passes: int = 2  # passes after the first, coasting with the previous pass's flow (0: -6.8; 1: -0.4 at sigma 0.1)
+    flow_max_miss_s: float = 2.0  # s, max_miss of those passes (3: -0.45 at sigma 0.15)
+    # crowd flow (relink.CrowdFlow)
+    flow: bool = True  # links predicted along the crowd flow (false: constant velocity, -0.8)
+    flow_sigma_m: float = 2.0  # m, spatial kernel (1.0: -0.4 at sigma 0.1)
+    flow_sigma_mps: float = 0.5  # m/s, velocity kernel (1.0: -1.9, 0.3: -0.7 at sigma 0.1)
+    flow_own_weight: float = 0.2  # own velocity vs kernel-weighted neighbours (0.05: -0.6, 1: -0.4 at sigma 0.1)
+    flow_qc: float = 0.05  # m^2/s, position variance growth along the flow in the link cost (not tuned)
+    flow_prior_sigma_mps: float = 0.2  # m/s, flow prior on undetected velocities (0 = none: -0.9)
+    # 2. re-linking (all of it: +0.24)
+    max_gap_s: float = 3.0  # s, longest gap re-linked (as long as the fg tracker coasts; not tuned)
+    link_qc: float = 0.02  # m^2/s^3, WNOA density across a gap (flow = false only; = motion_qc)
+    link_gate_chi2: float = 18.5  # Mahalanobis gate on a link (4 dof: 99.9 %; not tuned)
+    link_cost_max: float = 5.0  # links at this cost or more are not made (2 or 10: +0.06, within noise)
+    max_speed_mps: float = 2.5  # m/s, speed gate of a link (a brisk walk; not tuned)
+    free_tol_m: float = 0.25  # m, bridges and coasts may cut this deep into seen-free space (0.5: -0.3 at sigma 0.1)
+    free_penalty: float = 2.0  # link cost per scan that saw the bridge's position free (not tuned)
+    link_min_hits: int = 2  # tracklets with fewer detections are not linked (single-scan clutter; not tuned)
+    min_hits: int = 6  # tracks with fewer detections are dropped (3: +0.05, 10: +0.03, within noise; MOTA best at 6)
+    # 3. smoothing
+    motion_qc: float = 0.02  # m^2/s^3, WNOA density of the whole-recording graph (0.1: +0.01 at sigma 0.1)
+    vel_prior_sigma_mps: float = 2.0  # m/s, weak prior on a track's first velocity (not tuned)
+    lm_max_iter: int = 10  # LM iterations (the Huber detections make it mildly nonlinear)
+    occlusion: bool = True  # occlusion factors on undetected states deep in seen-free space (false: +0.01)
+    occlusion_sigma_m: float = 0.1  # m, occlusion factor sigma (not tuned)
+    coast_s: float = 1.0  # s, COASTING after a track's last detection (2: same IDF1, MOTA -0.2; 0 and no precoast: -1.2)
+    precoast_s: float = 1.0  # s, ... and before its first (2: -0.1 at sigma 0.1)
+    coast_exclusion_m: float = 0.6  # m, coasting stops this close to a detection (0.4: -0.0 in the first design)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool):
+                continue
+            if f.name in _OFFLINE_INTEGER_FIELDS and not isinstance(value, int):
+                raise ConfigError(f"config key 'offline.{f.name}': expected an integer, found {value!r}")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"config key 'offline.{f.name}': expected a finite number >= 0, found {value!r}")
+        for name in ("tracklet_qc", "tracklet_sigma_m", "max_gap_s", "link_qc", "motion_qc", "flow_sigma_m",
+                     "flow_sigma_mps", "flow_own_weight", "vel_prior_sigma_mps", "occlusion_sigma_m", "min_hits", "link_min_hits"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"config key 'offline.{name}': expected > 0, found {getattr(self, name)!r}")
+
+
 @dataclass(frozen=True)
 class SmoothingConfig:
     """A whole recording (``socialfg smooth``): which tracks the imputation uses and how often."""
@@ -224,6 +289,7 @@ class Config:
     graph: GraphConfig = field(default_factory=GraphConfig)
     pcf: PcfConfig = field(default_factory=PcfConfig)
     smoothing: SmoothingConfig = field(default_factory=SmoothingConfig)
+    offline: OfflineConfig = field(default_factory=OfflineConfig)
     seed: int = 0
 
 

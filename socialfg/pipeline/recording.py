@@ -25,9 +25,22 @@ from numpy.typing import NDArray
 from socialfg.config import Config
 from socialfg.errors import InputError
 from socialfg.pipeline.frame import fg_frame, tie_lookup
-from socialfg.pipeline.robot import Belief, PerceivedFrame, RobotPipeline, ScanInput, belief_from_history, \
-    tracks_as_detections
-from socialfg.types import Hypothesis, OccupancyGrid, Scan, SocialModel, Tracks, TrackStatus
+from socialfg.pipeline.robot import (
+    Belief,
+    PerceivedFrame,
+    RobotPipeline,
+    ScanInput,
+    belief_from_history,
+    tracks_as_detections,
+)
+from socialfg.types import (
+    Hypothesis,
+    OccupancyGrid,
+    Scan,
+    SocialModel,
+    Tracks,
+    TrackStatus,
+)
 
 Advance = Callable[[int], None]
 Progress = Callable[[str, int], Advance]
@@ -197,12 +210,11 @@ def smooth_offline(inputs: Sequence[ScanInput], *, cfg: Config, surfaces, progre
                    timing: dict[str, list[float]] | None = None) -> list[Tracks]:
     """The offline smoother (:class:`~socialfg.pipeline.smoother.OfflineSmoother`) over a run's
     recorded scan inputs: one smoothed :class:`Tracks` per scan."""
-    from socialfg.pipeline.smoother import OfflineConfig, OfflineSmoother, SmootherInput
+    from socialfg.pipeline.smoother import OfflineSmoother, SmootherInput
 
     t0 = time.perf_counter()
     steps = [SmootherInput(s.t, s.detections, s.blind) for s in inputs]
-    offline = getattr(cfg, "offline", None) or OfflineConfig()
-    out = OfflineSmoother(cfg, offline, surfaces).smooth(steps, progress=progress("smoother", len(steps)))
+    out = OfflineSmoother(cfg, cfg.offline, surfaces).smooth(steps, progress=progress("smoother", len(steps)))
     if timing is not None:
         timing["smoother"] = [1e3 * (time.perf_counter() - t0) / max(1, len(steps))]
     return out

@@ -23,7 +23,7 @@ N_SCANS = 60
 @pytest.fixture(scope="module")
 def setting():
     """uo-180, an uncalibrated social model of its training split (fast), a test-split robot."""
-    cfg = merge_config(load_config(), {"imputation": {"calibrate": False, "hypotheses": 2}, "smoothing": {"offline": False}})
+    cfg = merge_config(load_config(), {"imputation": {"calibrate": False, "hypotheses": 2}})
     scene = load_scene(HERMES, cfg=cfg.data)
     train, test = temporal_split(scene.trajectories, cfg.data.train_fraction)
     model = learn_model(train, scene, cfg=cfg, rng=np.random.default_rng(0))
@@ -57,7 +57,7 @@ def test_export_bag_round_trip_gives_the_same_tracks(setting, tmp_path):
                            out=tmp_path / bag, animation="none")
         assert s["scans"] == N_SCANS and s["pose_source"] == "odom"
         _same_tracks(ref, _tracks(tmp_path / bag))
-    assert direct["tracking"]["fg"]["idf1"] > 0.3  # scored against the crowd (sanity, not a claim)
+    assert direct["tracking"]["fg_offline"]["idf1"] > 0.3  # scored against the crowd (sanity, not a claim)
 
 
 def test_another_geometry_with_a_mounted_laser_tracks_the_visible_people(setting, tmp_path):

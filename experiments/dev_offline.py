@@ -1,0 +1,289 @@
+"""Development harness of the offline smoother (method ``fg_offline``): tracking scores vs ``fg``.
+
+Two steps, so the smoother can be tuned without re-running the detector:
+
+1. ``cache``: per dataset, learn the ties on the training split, draw robots (seeded) eligible in
+   the chosen split (``train``: the first 70 % of frames, for tuning; ``test``: the last 30 %,
+   looked at once for the report), run ``robot_frames`` on that split's trajectories with the fg
+   tracker beside Vanilla-MOT, and store per frame the raw detections, the blind-spot grid, the
+   fg and Vanilla-MOT tracks and the ground truth (scoring only) in one ``.npz`` per robot;
+2. ``score``: run :class:`socialfg.pipeline.smoother.OfflineSmoother` on the cached detections and
+   blind grids, and score ``fg`` and ``fg_offline`` (MOTA, MOTP, IDF1, ID switches against everyone
+   within the LiDAR range, as ``evaluation.perception``), a hidden-person proxy (people Vanilla-MOT's
+   tracks miss within 8 m, found by a BRIDGED track within 0.5 m) and the bridged precision (BRIDGED
+   positions within 0.5 m of any real person). ``--set name=value`` overrides an
+   ``OfflineConfig`` field (tuning sweeps).
+
+Runtime: cache about 5 s per robot (150 frames), score about 1 s per robot, on one core.
+
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/dev_offline.py cache --split train
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/dev_offline.py score --split train --set max_gap_s=3
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from socialfg.config import load_config
+from socialfg.data import load_scene, temporal_split
+from socialfg.evaluation.metrics import match_points
+from socialfg.evaluation.runner import eligible_robots
+from socialfg.evaluation.simulation import robot_frames
+from socialfg.graph.build import TieSurfaces
+from socialfg.graph.tracker import GraphTracker
+from socialfg.pipeline.smoother import OfflineConfig, OfflineSmoother, SmootherInput
+from socialfg.ties import learn_tie_model
+from socialfg.tracking.metrics import MotScorer
+from socialfg.types import BlindSpotGrid, Detections, GridSpec, TrackStatus
+
+REPO = Path(__file__).resolve().parents[1]
+DATASETS = {
+    "uo-180": REPO / "data/raw/HERMES/Corridor-1D/uo-180-180-180.txt",
+    "uo-300": REPO / "data/raw/HERMES/Corridor-1D/uo-300-300-300.txt",
+    "bo-360-090": REPO / "data/raw/HERMES/Corridor-2D/bo-360-090-090.txt",
+}
+ROBOT_ID_STRIDE = 10_000_000  # ids of different robots never collide in one accumulator
+HIDDEN_RADIUS_M = 8.0  # the hidden-person proxy counts people within this distance (= r_nav)
+MATCH_M = 0.5
+
+
+def _split(scene, split: str, cfg):
+    train, test = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    return train, (train if split == "train" else test)
+
+
+def _robots(traj, *, n: int, seed: int, cfg) -> list[int]:
+    elig = eligible_robots(traj, min_duration_s=cfg.evaluation.min_robot_duration_s)
+    rng = np.random.default_rng(seed)
+    return sorted(int(i) for i in rng.choice(elig, size=min(n, len(elig)), replace=False))
+
+
+def cache(args, cfg) -> None:
+    out = Path(args.cache) / args.split
+    out.mkdir(parents=True, exist_ok=True)
+    for name in args.datasets:
+        # 1. Load, split, learn the ties on the training split.
+        scene = load_scene(DATASETS[name], cfg=cfg.data)
+        train, traj = _split(scene, args.split, cfg)
+        surfaces = TieSurfaces.from_model(learn_tie_model(train, cfg=cfg.ties))
+        robots = _robots(traj, n=args.robots, seed=args.seed, cfg=cfg)
+        for rid, rng in zip(robots, np.random.default_rng(args.seed).spawn(len(robots))):
+            # 2. One robot: every frame's inputs of the smoother and the fg tracker's tracks.
+            frames = traj.frame[traj.agent_id == rid][: args.frames]
+            rows = {k: [] for k in ("det", "fg", "van", "gt")}
+            t, rpos, origin, unseen, free = [], [], [], [], []
+            grid = None
+            t0 = time.perf_counter()
+            for f, obs in enumerate(robot_frames(traj, scene.obstacles, rid, cfg=cfg, rng=rng, frame_filter=frames,
+                                                 extra_trackers={"fg": GraphTracker.from_config(cfg, surfaces)})):
+                raw = obs.raw_detections
+                t.append(obs.t)
+                rpos.append(obs.robot_pos)
+                grid = obs.blind.grid
+                origin.append(grid.origin)
+                unseen.append(np.packbits(obs.blind.p_unseen >= 0.5))
+                free.append(np.packbits(obs.blind.seen_free))
+                rows["det"].append(np.column_stack([np.full(len(raw), f), raw.pos, raw.score]))
+                fg = obs.beliefs["fg"].detections
+                rows["fg"].append(np.column_stack([np.full(len(fg), f), fg.track_id, fg.pos]))
+                van = obs.detections
+                rows["van"].append(np.column_stack([np.full(len(van), f), van.track_id, van.pos]))
+                rows["gt"].append(np.column_stack([np.full(len(obs.gt_id), f), obs.gt_id, obs.gt_pos]))
+            np.savez_compressed(out / f"{name}_robot{rid}.npz", t=np.asarray(t), robot_pos=np.asarray(rpos),
+                                origin=np.asarray(origin), unseen=np.asarray(unseen), free=np.asarray(free),
+                                shape=np.asarray(grid.shape), cells_per_m=grid.cells_per_m,
+                                **{k: np.concatenate(v).reshape(-1, v[0].shape[1]) for k, v in rows.items()})
+            print(f"{name} robot {rid}: {len(t)} frames, {time.perf_counter() - t0:.1f} s", flush=True)
+
+
+def _by_frame(rows: np.ndarray, n: int) -> list[np.ndarray]:
+    idx = rows[:, 0].astype(np.int64)
+    return np.split(rows, np.searchsorted(idx, np.arange(1, n)))
+
+
+def load_run(path: Path, *, threshold: float) -> dict:
+    """One cached robot run: the smoother's inputs and what scoring needs."""
+    z = np.load(path)
+    n = len(z["t"])
+    shape = tuple(int(s) for s in z["shape"])
+    cpm = float(z["cells_per_m"])
+    steps = []
+    for f, det in enumerate(_by_frame(z["det"], n)):
+        det = det[det[:, 3] >= threshold]
+        m = len(det)
+        grid = GridSpec(z["origin"][f], cpm, shape)
+        size = shape[0] * shape[1]
+        unseen = np.unpackbits(z["unseen"][f])[:size].reshape(shape).astype(np.float64)
+        free = np.unpackbits(z["free"][f])[:size].reshape(shape).astype(bool)
+        d = Detections(float(z["t"][f]), det[:, 1:3], np.zeros((m, 2)), np.broadcast_to(np.eye(2) * 0.0225, (m, 2, 2)),
+                       det[:, 3], np.full(m, -1))
+        steps.append(SmootherInput(float(z["t"][f]), d, BlindSpotGrid(grid, unseen, free)))
+    return {"steps": steps, "robot_pos": z["robot_pos"], "fg": _by_frame(z["fg"], n), "van": _by_frame(z["van"], n),
+            "gt": _by_frame(z["gt"], n), "name": path.stem}
+
+
+class Hota:
+    """HOTA (Luiten et al. 2021, ``trackeval``) with a binary similarity: 1 within 0.5 m, else 0, so
+    it scores detection and association at the same match radius as the CLEAR-MOT and ID metrics
+    (HOTA = sqrt(DetA * AssA) at every alpha). One sequence per robot, combined by ``trackeval``."""
+
+    def __init__(self) -> None:
+        self.seqs: list[dict] = []
+        self._new()
+
+    def _new(self) -> None:
+        self._frames: list[tuple] = []
+
+    def add(self, gt_id, gt_pos, hyp_id, hyp_pos) -> None:
+        self._frames.append((np.asarray(gt_id), np.asarray(gt_pos), np.asarray(hyp_id), np.asarray(hyp_pos)))
+
+    def end_sequence(self) -> None:
+        if not self._frames:
+            return
+        gmap = {g: i for i, g in enumerate(np.unique(np.concatenate([f[0] for f in self._frames])))}
+        hmap = {h: i for i, h in enumerate(np.unique(np.concatenate([f[2] for f in self._frames])))}
+        data = {"num_timesteps": len(self._frames), "num_gt_ids": len(gmap), "num_tracker_ids": len(hmap),
+                "num_gt_dets": sum(len(f[0]) for f in self._frames),
+                "num_tracker_dets": sum(len(f[2]) for f in self._frames), "gt_ids": [], "tracker_ids": [],
+                "similarity_scores": []}
+        for g, gp, h, hp in self._frames:
+            data["gt_ids"].append(np.array([gmap[x] for x in g.tolist()], dtype=int))
+            data["tracker_ids"].append(np.array([hmap[x] for x in h.tolist()], dtype=int))
+            d = np.linalg.norm(gp.reshape(-1, 1, 2) - hp.reshape(1, -1, 2), axis=-1)
+            data["similarity_scores"].append((d <= MATCH_M).astype(float))
+        self.seqs.append(data)
+        self._new()
+
+    def summary(self) -> dict:
+        from trackeval.metrics import HOTA
+
+        metric = HOTA()
+        res = metric.combine_sequences({str(i): metric.eval_sequence(d) for i, d in enumerate(self.seqs)})
+        return {"hota": float(np.mean(res["HOTA"])), "deta": float(np.mean(res["DetA"])),
+                "assa": float(np.mean(res["AssA"]))}
+
+
+class Scores:
+    """MOT scores of one method plus the hidden-person proxy, pooled over robots."""
+
+    def __init__(self, hota: bool = False) -> None:
+        self.mot = MotScorer(max_dist_m=MATCH_M)
+        self.hota = Hota() if hota else None
+        self.n_hidden = self.n_found = self.n_bridged = self.n_bridged_near = self.n_bridged_hidden = 0
+
+    def add(self, gt_id, gt_pos, in_range, hyp_id, hyp_pos, *, hidden=None, bridged=None) -> None:
+        self.mot.add_frame(gt_id[in_range], gt_pos[in_range], hyp_id, hyp_pos)
+        if self.hota is not None:
+            self.hota.add(gt_id[in_range], gt_pos[in_range], hyp_id, hyp_pos)
+        if hidden is None:
+            return
+        bp = hyp_pos[bridged]
+        h = gt_pos[hidden]
+        ia, _ = match_points(h, bp, radius_m=MATCH_M)
+        self.n_hidden += len(h)
+        self.n_found += len(ia)
+        self.n_bridged += len(bp)
+        self.n_bridged_hidden += len(ia)
+        if len(bp) and len(gt_pos):
+            d = np.linalg.norm(bp[:, None] - gt_pos[None], axis=-1).min(axis=1)
+            self.n_bridged_near += int(np.sum(d <= MATCH_M))
+
+    def summary(self) -> dict:
+        s = self.mot.summary()
+        if self.hota is not None:
+            s.update(self.hota.summary())
+        s["hidden_recall"] = self.n_found / self.n_hidden if self.n_hidden else 0.0
+        s["hidden_precision"] = self.n_bridged_hidden / self.n_bridged if self.n_bridged else 0.0
+        s["bridged_precision"] = self.n_bridged_near / self.n_bridged if self.n_bridged else 0.0
+        s["n_bridged"] = self.n_bridged
+        return s
+
+
+def _override(text: str) -> tuple[str, object]:
+    name, value = text.split("=", 1)
+    kind = type(getattr(OfflineConfig(), name))
+    if kind is bool:
+        return name, value.lower() in ("1", "true", "yes")
+    return name, kind(value)
+
+
+def score(args, cfg) -> dict:
+    offline = OfflineConfig(**dict(_override(s) for s in args.set))
+    results = {}
+    for name in args.datasets:
+        scene = load_scene(DATASETS[name], cfg=cfg.data)
+        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        surfaces = TieSurfaces.from_model(learn_tie_model(train, cfg=cfg.ties))
+        sc = {"fg": Scores(args.hota), "fg_offline": Scores(args.hota)}
+        ms = []
+        for r, path in enumerate(sorted((Path(args.cache) / args.split).glob(f"{name}_robot*.npz"))):
+            run = load_run(path, threshold=cfg.detection.score_threshold)
+            smoother = OfflineSmoother(cfg, offline, surfaces)
+            t0 = time.process_time()  # CPU time: the machine is shared, wall time is not ours
+            out = smoother.smooth(run["steps"])
+            ms.append(1e3 * (time.process_time() - t0) / max(1, len(out)))
+            off = r * ROBOT_ID_STRIDE
+            for f, tr in enumerate(out):
+                gt = run["gt"][f]
+                gid, gpos = gt[:, 1].astype(np.int64) + off, gt[:, 2:4]
+                in_range = np.linalg.norm(gpos - run["robot_pos"][f], axis=1) <= cfg.sensing.range_max_m
+                van = run["van"][f]
+                hidden = np.ones(len(gpos), bool)
+                hidden[match_points(gpos, van[:, 2:4], radius_m=MATCH_M)[0]] = False
+                hidden &= np.linalg.norm(gpos - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
+                fg = run["fg"][f]
+                sc["fg"].add(gid, gpos, in_range, fg[:, 1].astype(np.int64) + off, fg[:, 2:4])
+                near = np.linalg.norm(tr.pos - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
+                sc["fg_offline"].add(gid, gpos, in_range, tr.track_id + off, tr.pos, hidden=hidden,
+                                     bridged=(tr.status == TrackStatus.BRIDGED) & near)
+            for v in sc.values():
+                if v.hota is not None:
+                    v.hota.end_sequence()
+        results[name] = {k: v.summary() for k, v in sc.items()}
+        results[name]["ms_per_scan"] = float(np.mean(ms)) if ms else 0.0
+        results[name]["ms_per_scan_max"] = float(np.max(ms)) if ms else 0.0
+    keys = ("idf1", "mota", "motp", "id_switches")
+    for name, res in results.items():
+        a, b = res["fg"], res["fg_offline"]
+        print(f"{name:11s} " + " ".join(f"{k} {a[k]:.3f}->{b[k]:.3f}" if k != "id_switches" else f"idsw {a[k]}->{b[k]}"
+                                       for k in keys)
+              + f" | hid R {b['hidden_recall']:.3f} P {b['hidden_precision']:.3f} brP {b['bridged_precision']:.3f}"
+              f" n {b['n_bridged']} | {res['ms_per_scan']:.1f} ms/scan (max {res['ms_per_scan_max']:.1f})"
+              + (f" | HOTA {a['hota']:.3f}->{b['hota']:.3f} AssA {a['assa']:.3f}->{b['assa']:.3f}" if "hota" in a else ""))
+    mean = {k: float(np.mean([r["fg_offline"][k] - r["fg"][k] for r in results.values()])) for k in ("idf1", "mota")}
+    print(f"mean gain: IDF1 {mean['idf1']:+.4f} MOTA {mean['mota']:+.4f}; "
+          f"bridged P {np.mean([r['fg_offline']['bridged_precision'] for r in results.values()]):.3f}")
+    return results
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("command", choices=("cache", "score"))
+    p.add_argument("--split", choices=("train", "test"), default="train")
+    p.add_argument("--datasets", nargs="+", default=list(DATASETS), choices=list(DATASETS))
+    p.add_argument("--robots", type=int, default=3)
+    p.add_argument("--frames", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", default=None)
+    p.add_argument("--cache", default="/tmp/socialfg_dev_offline")
+    p.add_argument("--set", nargs="*", default=[], help="OfflineConfig overrides, name=value")
+    p.add_argument("--out", default=None, help="write the scores as JSON here")
+    p.add_argument("--hota", action="store_true", help="also HOTA / DetA / AssA (trackeval)")
+    args = p.parse_args(argv)
+    cfg = load_config(args.config)
+    if args.command == "cache":
+        cache(args, cfg)
+        return 0
+    res = score(args, cfg)
+    if args.out:
+        Path(args.out).write_text(json.dumps({"set": args.set, "split": args.split, "results": res}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
