@@ -111,3 +111,26 @@ def test_smooth_outputs_and_summary(setting, tmp_path):
     assert set(np.unique(tab["state"])) <= {"seen", "bridged", "coasting"}
     hyp = pq.read_table(out / "hypotheses.parquet").to_pydict()
     assert set(hyp) >= {"scan_index", "t", "rank", "x", "y", "cov_xx"}
+
+
+def test_robot_side_ignores_the_ground_truth_in_scans(setting):
+    """Scrambling what must not matter: the ground-truth ray labels a simulated scan carries
+    (``hit_agent``) change nothing the robot side returns."""
+    from socialfg.pipeline.recording import run_recording
+    from socialfg.sensing import scan_frames
+    from socialfg.types import Scan
+
+    cfg, scene, model, robot = setting
+    scans = [sf.scan for sf in scan_frames(scene.trajectories, scene.obstacles, robot, cfg=cfg.sensing,
+                                           rng=np.random.default_rng(3))][:30]
+    rng = np.random.default_rng(9)
+    scrambled = [Scan(s.t, s.pose, s.angles, s.ranges, rng.integers(-1, 500, len(s.angles))) for s in scans]
+    assert any(np.any(s.hit_agent >= 0) for s in scans)
+    a = run_recording(scans, model, cfg=cfg, rng=np.random.default_rng(1))
+    b = run_recording(scrambled, model, cfg=cfg, rng=np.random.default_rng(1))
+    for name in ("vanilla", "fg", "fg_offline"):
+        for ta, tb in zip(a.tracks[name], b.tracks[name]):
+            np.testing.assert_array_equal(ta.track_id, tb.track_id)
+            np.testing.assert_array_equal(ta.pos, tb.pos)
+    for ha, hb in zip(a.hypotheses, b.hypotheses):
+        assert [h.pos.tolist() for h in ha] == [h.pos.tolist() for h in hb]
