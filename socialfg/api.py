@@ -11,11 +11,18 @@ from typing import Any
 
 import numpy as np
 
-from socialfg.api_scenes import (evaluate_dataset, impute_at, learn_on_training_split, learn_ties,  # noqa: F401
-                                 occlusion_severity, run_rngs)
+from socialfg.api_scenes import (  # noqa: F401
+    evaluate_dataset,
+    impute_at,
+    learn_on_training_split,
+    learn_ties,
+    occlusion_severity,
+    run_rngs,
+)
 from socialfg.config import Config, to_dict
 from socialfg.errors import InputError
 from socialfg.io.writers import (
+    write_csv,
     write_hypotheses,
     write_json,
     write_occupancy,
@@ -194,23 +201,13 @@ def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path, max
                                  laser_frame=rec.geometry.frame_id, no_return=no_return, overwrite=overwrite))
     tab = truth.table()
     tab["t"] = np.array([s.t for s in rec.scans])[tab["scan_index"]]
-    written.append(_write_csv(out / f"robot_{robot_id}_truth.csv", tab,
-                              ("scan_index", "t", "frame", "person_id", "x", "y", "visible_frac")))
+    columns = ["scan_index", "t", "frame", "person_id", "x", "y", "visible_frac"]
+    rows = [dict(zip(columns, (v.item() for v in row))) for row in zip(*(tab[k] for k in columns))]
+    written.append(write_csv(out / f"robot_{robot_id}_truth.csv", rows, columns))
     written.append(write_json(out / f"robot_{robot_id}.json", {
         "dataset": scene.name, "data_path": scene.path, "robot_id": robot_id, "scans": len(rec.scans),
         "scan_topic": "/scan", "odom_topic": "/odom", "seed": cfg.seed, "config": to_dict(cfg)}))
     return written
-
-
-def _write_csv(path: Path, cols: dict[str, np.ndarray], order) -> Path:
-    from socialfg.io.writers import atomic_path
-
-    with atomic_path(path) as tmp:
-        with open(tmp, "w") as fh:
-            fh.write(",".join(order) + "\n")
-            for row in zip(*(cols[k] for k in order)):
-                fh.write(",".join(f"{v:.6f}" if isinstance(v, (float, np.floating)) else str(v) for v in row) + "\n")
-    return path
 
 
 __all__ = ["evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",

@@ -66,6 +66,18 @@ def write_json(path: str | Path, data: Any) -> Path:
     return Path(path)
 
 
+def write_csv(path: str | Path, rows: list[dict[str, Any]], columns: list[str]) -> Path:
+    """``rows`` as CSV with ``columns``, atomically."""
+    import csv
+
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=columns)
+            w.writeheader()
+            w.writerows(rows)
+    return Path(path)
+
+
 def write_table(path: str | Path, columns: dict[str, Any]) -> Path:
     """A Parquet file from equal-length columns, atomically."""
     import pyarrow as pa

@@ -31,7 +31,12 @@ from socialfg.imputation.gate import detected_density, fit_gate
 from socialfg.imputation.pcf import learn_pcf
 from socialfg.pipeline import impute_frame, tie_lookup
 from socialfg.simulation import FrameObservation, eval_frames, robot_frames
-from socialfg.ties import build_communities, dataset_ties, tie_model_from_samples
+from socialfg.ties import (
+    build_communities,
+    dataset_ties,
+    learn_tie_model,
+    tie_model_from_samples,
+)
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import (
     Calibration,
@@ -191,8 +196,7 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
                 progress: Progress = _no_progress, pcf: bool = False) -> SocialModel:
     """Tie histograms, walkable prior, calibration and gate (and, with ``pcf``, the PCF baseline's
     target) from the training split ``train`` of ``scene`` only."""
-    delta, strong = dataset_ties(train, cfg=cfg.ties)
-    ties = tie_model_from_samples(delta, strong, cfg=cfg.ties)
+    ties = learn_tie_model(train, cfg=cfg.ties)
     walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
             if cfg.imputation.use_walkable else None)
     calib = default_calibration(cfg)

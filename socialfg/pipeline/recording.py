@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +31,7 @@ from socialfg.pipeline.robot import (
     RobotPipeline,
     ScanInput,
     belief_from_history,
+    history_len,
     tracks_as_detections,
 )
 from socialfg.types import (
@@ -157,7 +158,7 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
         raise InputError(f"{source}: the oracle detector reads ground truth; a recording has none "
                          "(use --detector learned or geometric)")
     t = check_times(scans, source)
-    hist = int(round(cfg.ties.t_c_s / scan_period_s(t))) + 1
+    hist = history_len(cfg, scan_period_s(t))
     surfaces = TieSurfaces.from_model(model.ties)
     robot = RobotPipeline(cfg, history_len=hist, trackers={"fg": GraphTracker.from_config(cfg, surfaces)},
                           record=True)
@@ -177,15 +178,11 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
                                               timing=timing)
         primary = "fg_offline"
     if model.walkable is None and cfg.imputation.use_walkable and cfg.smoothing.recording_walkable:
-        from dataclasses import replace
-
         model = replace(model, walkable=recording_walkable(tracks[primary], cfg=cfg))
     idx = imputed_indices(t, cfg=cfg)
     beliefs = offline_beliefs(tracks[primary], idx, history_len=hist, cfg=cfg)
     lookup = tie_lookup(model.ties, cfg)
     if cfg.smoothing.hypotheses > 0:
-        from dataclasses import replace
-
         cfg = replace(cfg, imputation=replace(cfg.imputation, hypotheses=cfg.smoothing.hypotheses))
     occ, hyps, blinds = [], [], []
     advance = progress("imputation", len(idx))

@@ -83,6 +83,11 @@ def tracks_as_detections(tracks: Tracks) -> Detections:
     return Detections(tracks.t, tracks.pos, tracks.vel, tracks.cov[:, :2, :2], score, tracks.track_id)
 
 
+def history_len(cfg: Config, scan_period_s: float) -> int:
+    """Scans in the t_c window of the tie classes (the current one included)."""
+    return int(round(cfg.ties.t_c_s / scan_period_s)) + 1
+
+
 def above_threshold(det: Detections, threshold: float) -> Detections:
     """The detections scoring at least ``threshold`` (what the trackers are fed)."""
     keep = det.score >= threshold

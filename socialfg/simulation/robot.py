@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import Config
 from socialfg.detection import oracle_detections
-from socialfg.pipeline.robot import PerceivedFrame, RobotPipeline
+from socialfg.pipeline.robot import PerceivedFrame, RobotPipeline, history_len
 from socialfg.sensing import person_visibility, robot_path, scan_frames
 from socialfg.tracking import Tracker
 from socialfg.types import Obstacles, RobotPath, Trajectories
@@ -92,11 +92,6 @@ def eval_frames(traj: Trajectories, robot_id: int, *, cfg: Config, split_frame: 
     if cfg.evaluation.max_frames > 0:
         out = out[: cfg.evaluation.max_frames]
     return out
-
-
-def history_len(cfg: Config, scan_period_s: float) -> int:
-    """Scans in the t_c window of the tie classes (the current one included)."""
-    return int(round(cfg.ties.t_c_s / scan_period_s)) + 1
 
 
 def robot_frames(
