@@ -33,9 +33,10 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
     pass
 
 
-def _add_data_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--data", required=True, type=Path,
-                   help="trajectory file or folder (ETH obsmat.txt, UCY .vsp, HERMES .txt, SDD annotations.txt, CSV)")
+def _add_data_args(p: argparse.ArgumentParser, *, required: bool = True, data_help: str = "") -> None:
+    p.add_argument("--data", required=required, type=Path, default=None,
+                   help=data_help or "trajectory file or folder (ETH obsmat.txt, UCY .vsp, HERMES .txt, "
+                                     "SDD annotations.txt, CSV)")
     p.add_argument("--format", default="auto", choices=["auto", "eth", "ucy", "hermes", "sdd", "csv"],
                    help="file format; 'auto' detects it from the name and content")
     p.add_argument("--homography", type=Path, default=None,
@@ -139,19 +140,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tf", action="store_true",
                    help="pose from /tf + /tf_static (odom -> base_link -> laser frame) instead of odometry")
     p.add_argument("--max-scans", type=int, default=None, help="only the first N scans")
-    p.add_argument("--data", type=Path, default=None,
-                   help="instead of --bag: a trajectory file whose --robot-id the simulated robot replaces")
-    p.add_argument("--format", default="auto", choices=["auto", "eth", "ucy", "hermes", "sdd", "csv"],
-                   help="--data file format")
-    p.add_argument("--homography", type=Path, default=None, help=argparse.SUPPRESS)
+    _add_data_args(p, required=False,
+                   data_help="instead of --bag: a trajectory file whose --robot-id the simulated robot replaces")
     p.add_argument("--robot-id", type=int, default=None, help="with --data: agent id replaced by the robot")
     p.add_argument("--hypotheses", type=int, default=None, help="H, imputed crowds per scan")
     p.add_argument("--ties", dest="ties_model", type=Path, default=None,
                    help="social model .npz from 'socialfg ties' (default: the model shipped with socialfg for "
                         "--bag, the data's own training split for --data)")
     p.add_argument("--animation", choices=["gif", "mp4", "none"], default="gif", help="animation of the robot's view")
-    p.add_argument("--config", type=Path, default=None, help="TOML config file (see configs/default.toml)")
-    p.add_argument("--seed", type=int, default=None, help="root random seed (overrides the config)")
     _add_detector_arg(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
 
