@@ -11,7 +11,10 @@ Two steps, so the smoother can be tuned without re-running the detector:
    blind grids, and score ``fg`` and ``fg_offline`` (MOTA, MOTP, IDF1, ID switches against everyone
    within the LiDAR range, as ``evaluation.perception``), a hidden-person proxy (people Vanilla-MOT's
    tracks miss within 8 m, found by a BRIDGED track within 0.5 m) and the bridged precision (BRIDGED
-   positions within 0.5 m of any real person). ``--set name=value`` overrides an
+   positions within 0.5 m of any real person), and two ceilings: the F1 of the tracks' detection-level
+   recall and precision (IDF1 cannot exceed it) and the fraction of hidden people a raw detection saw
+   within 3 s before and after (``bridgeable``: what hindsight can place; with the fraction of them a
+   smoothed track covers within 0.5 m). ``--set name=value`` overrides an
    ``OfflineConfig`` field (tuning sweeps).
 
 Runtime: cache about 5 s per robot (150 frames), score about 1 s per robot, on one core.
@@ -195,6 +198,7 @@ class Scores:
 
     def summary(self) -> dict:
         s = self.mot.summary()
+        s.update(_id_ceiling(self.mot))
         if self.hota is not None:
             s.update(self.hota.summary())
         s["hidden_recall"] = self.n_found / self.n_hidden if self.n_hidden else 0.0
@@ -202,6 +206,50 @@ class Scores:
         s["bridged_precision"] = self.n_bridged_near / self.n_bridged if self.n_bridged else 0.0
         s["n_bridged"] = self.n_bridged
         return s
+
+
+def _id_ceiling(mot: MotScorer) -> dict:
+    """Detection-level recall and precision of the tracks and IDR / IDP: IDF1 cannot exceed the
+    F1 of recall and precision (perfect identities), so ``f1_ceiling`` bounds what re-linking alone
+    can gain."""
+    import motmetrics
+
+    if mot.n_frames == 0:
+        return {}
+    row = motmetrics.metrics.create().compute(mot._acc, metrics=["recall", "precision", "idr", "idp"], name="a").loc["a"]
+    out = {k: float(row[k]) for k in ("recall", "precision", "idr", "idp")}
+    out["f1_ceiling"] = 2 * out["recall"] * out["precision"] / max(1e-12, out["recall"] + out["precision"])
+    return out
+
+
+def _bridgeable(run: dict, out: list, *, window_s: float = 3.0) -> tuple[int, int, int]:
+    """Hidden people (within 8 m, no raw detection within 0.5 m) that a detection saw within
+    ``window_s`` before *and* after: the ones hindsight can place. Returns (hidden, bridgeable,
+    bridgeable with a smoothed track within 0.5 m)."""
+    t = np.array([s.t for s in run["steps"]])
+    seen: dict[int, list[float]] = {}
+    hid = []
+    for f, step in enumerate(run["steps"]):
+        gt = run["gt"][f]
+        ia, _ = match_points(gt[:, 2:4], step.detections.pos, radius_m=MATCH_M)
+        for g in gt[ia, 1].astype(np.int64):
+            seen.setdefault(int(g), []).append(t[f])
+        h = np.ones(len(gt), bool)
+        h[ia] = False
+        h &= np.linalg.norm(gt[:, 2:4] - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
+        hid.append(h)
+    n_h = n_b = n_c = 0
+    for f, h in enumerate(hid):
+        gt = run["gt"][f]
+        for i in np.flatnonzero(h):
+            n_h += 1
+            ts = np.asarray(seen.get(int(gt[i, 1]), []))
+            if not (np.any((ts < t[f]) & (ts >= t[f] - window_s)) and np.any((ts > t[f]) & (ts <= t[f] + window_s))):
+                continue
+            n_b += 1
+            pos = out[f].pos
+            n_c += bool(len(pos) and np.linalg.norm(pos - gt[i, 2:4], axis=1).min() <= MATCH_M)
+    return n_h, n_b, n_c
 
 
 def _override(text: str) -> tuple[str, object]:
@@ -221,6 +269,7 @@ def score(args, cfg) -> dict:
         surfaces = TieSurfaces.from_model(learn_tie_model(train, cfg=cfg.ties))
         sc = {"fg": Scores(args.hota), "fg_offline": Scores(args.hota)}
         ms = []
+        ceiling = np.zeros(3, np.int64)
         for r, path in enumerate(sorted((Path(args.cache) / args.split).glob(f"{name}_robot*.npz"))):
             run = load_run(path, threshold=cfg.detection.score_threshold)
             smoother = OfflineSmoother(cfg, offline, surfaces)
@@ -241,10 +290,13 @@ def score(args, cfg) -> dict:
                 near = np.linalg.norm(tr.pos - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
                 sc["fg_offline"].add(gid, gpos, in_range, tr.track_id + off, tr.pos, hidden=hidden,
                                      bridged=(tr.status == TrackStatus.BRIDGED) & near)
+            ceiling += _bridgeable(run, out)
             for v in sc.values():
                 if v.hota is not None:
                     v.hota.end_sequence()
         results[name] = {k: v.summary() for k, v in sc.items()}
+        results[name]["bridgeable_frac"] = float(ceiling[1] / max(1, ceiling[0]))
+        results[name]["bridgeable_covered"] = float(ceiling[2] / max(1, ceiling[1]))
         results[name]["ms_per_scan"] = float(np.mean(ms)) if ms else 0.0
         results[name]["ms_per_scan_max"] = float(np.max(ms)) if ms else 0.0
     keys = ("idf1", "mota", "motp", "id_switches")
@@ -254,6 +306,8 @@ def score(args, cfg) -> dict:
                                        for k in keys)
               + f" | hid R {b['hidden_recall']:.3f} P {b['hidden_precision']:.3f} brP {b['bridged_precision']:.3f}"
               f" n {b['n_bridged']} | {res['ms_per_scan']:.1f} ms/scan (max {res['ms_per_scan_max']:.1f})"
+              + f" | F1 ceiling {b['f1_ceiling']:.3f} bridgeable {res['bridgeable_frac']:.3f} "
+              f"(covered {res['bridgeable_covered']:.3f})"
               + (f" | HOTA {a['hota']:.3f}->{b['hota']:.3f} AssA {a['assa']:.3f}->{b['assa']:.3f}" if "hota" in a else ""))
     mean = {k: float(np.mean([r["fg_offline"][k] - r["fg"][k] for r in results.values()])) for k in ("idf1", "mota")}
     print(f"mean gain: IDF1 {mean['idf1']:+.4f} MOTA {mean['mota']:+.4f}; "
