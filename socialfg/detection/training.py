@@ -154,10 +154,13 @@ def generate_training_data(
     return np.concatenate(cuts), np.concatenate(labels), np.concatenate(offsets), meta
 
 
-def _losses(logit, offset, label, target):
+def _losses(logit, offset, label, target, weight=None):
     import torch.nn.functional as F
 
-    bce = F.binary_cross_entropy_with_logits(logit, label, reduction="mean")
+    if weight is None:
+        bce = F.binary_cross_entropy_with_logits(logit, label, reduction="mean")
+    else:  # per-point weights (real scans count more than their share of points)
+        bce = (F.binary_cross_entropy_with_logits(logit, label, reduction="none") * weight).sum() / weight.sum()
     pos = label > 0.5
     if bool(pos.any()):
         reg = F.smooth_l1_loss(offset[pos], target[pos], beta=SMOOTH_L1_BETA_M, reduction="mean")
@@ -191,6 +194,7 @@ def _evaluate(net, cut, label, target, *, batch: int) -> dict[str, float]:
 def train_detector(
     scenes: Sequence[Scene], *, cfg: Config, rng: np.random.Generator, progress: Progress | None = None,
     channels: tuple[int, ...] | None = None, convs_per_block: int = 1,
+    real: Sequence[Any] = (), real_weight: float = 1.0, real_person_weight: float = 1.0, init: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], list[dict[str, float]]]:
     """Train :class:`~socialfg.detection.learned.DrSpaamNet` on simulated training-split scans.
 
@@ -209,6 +213,12 @@ def train_detector(
         rng: root randomness for data and training.
         progress: optional ``progress(stage, total) -> advance(n)``.
         channels, convs_per_block: architecture (default ``DEFAULT_CHANNELS``, 1).
+        real: annotated real scans of *training* bags
+            (:class:`socialfg.evaluation.real_scans.AnnotatedScans`); their points
+            (:func:`socialfg.detection.real_training.real_training_data`) join the simulated ones, 10 %
+            of their scans held out too; each real point's classification loss weighs ``real_weight``
+            (a real person point ``real_weight * real_person_weight``).
+        init: a checkpoint payload to start from (fine-tuning; its architecture is kept).
     Returns:
         payload: the checkpoint (``format``, ``config``, ``state_dict``, ``metrics``) for
         :func:`save_checkpoint`; history: one dict per epoch (train loss and validation metrics).
@@ -225,17 +235,39 @@ def train_detector(
     if len(cut) == 0 or not label.any():
         raise InputError("train_detector: the scenes gave no person points to train on")
     n_scans = len(meta["scene"])
+    weight = np.ones(len(cut), dtype=np.float32)
+    scan_index = meta["scan_index"]
+    n_real = 0
+    if real:
+        from socialfg.detection.real_training import real_training_data
+
+        rc, rl, ro, rmeta = real_training_data(real, det)
+        n_real = int(len(rc))
+        cut, label, offset = np.concatenate([cut, rc]), np.concatenate([label, rl]), np.concatenate([offset, ro])
+        # real person points are few (a leg is ~10 returns, the room ~600): weighed up on their own
+        w_real = np.where(rl, real_weight * real_person_weight, real_weight).astype(np.float32)
+        weight = np.concatenate([weight, w_real])
+        scan_index = np.concatenate([scan_index, rmeta["scan_index"] + n_scans])
+        n_scans += rmeta["n_scans"]
     val_scans = split_rng.permutation(n_scans)[: max(1, int(round(VAL_FRACTION * n_scans)))]
-    is_val = np.isin(meta["scan_index"], val_scans)
+    is_val = np.isin(scan_index, val_scans)
     g = torch.Generator().manual_seed(int(torch_rng.integers(0, 2**62)))
 
-    chans = tuple(channels) if channels else DEFAULT_CHANNELS
-    net = DrSpaamNet(det.cutout_points, channels=chans, convs_per_block=convs_per_block)
-    net.init_weights(g)
+    if init is not None:
+        from socialfg.detection.learned import build_network
+
+        chans = tuple(init["config"]["channels"])
+        convs_per_block = int(init["config"].get("convs_per_block", 1))
+        net = build_network(init, path="init")
+    else:
+        chans = tuple(channels) if channels else DEFAULT_CHANNELS
+        net = DrSpaamNet(det.cutout_points, channels=chans, convs_per_block=convs_per_block)
+        net.init_weights(g)
     x_tr, x_va = torch.from_numpy(cut[~is_val]), torch.from_numpy(cut[is_val])
     y_tr = torch.from_numpy(label[~is_val].astype(np.float32))
     y_va = torch.from_numpy(label[is_val].astype(np.float32))
     o_tr, o_va = torch.from_numpy(offset[~is_val]), torch.from_numpy(offset[is_val])
+    w_tr = torch.from_numpy(weight[~is_val]) if real else None
     n = len(x_tr)
     batch = int(det.train_batch)
     steps = max(1, -(-n // batch))
@@ -250,7 +282,7 @@ def train_detector(
         for b in range(steps):
             sel = perm[b * batch:(b + 1) * batch]
             logit, off = net(x_tr[sel])
-            bce, reg = _losses(logit, off, y_tr[sel], o_tr[sel])
+            bce, reg = _losses(logit, off, y_tr[sel], o_tr[sel], None if w_tr is None else w_tr[sel])
             loss = bce + REG_WEIGHT * reg
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -265,7 +297,9 @@ def train_detector(
     metrics = {k: v for k, v in final.items() if k != "epoch"}
     metrics.update(train_points=int(n), train_person_points=int(y_tr.sum()), scans=int(n_scans),
                    ignored_points=int(meta["n_ignored"]), scenes=", ".join(meta["scene_names"]),
-                   seed=int(cfg.seed))
+                   seed=int(cfg.seed), real_bags=", ".join(a.name for a in real), real_points=n_real,
+                   real_weight=float(real_weight) if real else 0.0,
+                   real_person_weight=float(real_person_weight) if real else 0.0)
     payload = {
         "format": CHECKPOINT_FORMAT,
         "config": {"cutout_window_m": float(det.cutout_window_m), "cutout_points": int(det.cutout_points),
