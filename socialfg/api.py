@@ -89,9 +89,40 @@ def _track_scores(est: RecordingEstimate, truth, *, range_max_m: float) -> dict[
     return out
 
 
+def _real_scan_scores(rec, est: RecordingEstimate, annotated) -> dict[str, Any]:
+    """Detections and each tracker's tracks against the annotated person
+    (:mod:`socialfg.evaluation.real_scans`), on the scans of ``rec`` whose header stamps the
+    annotated bag holds; the annotation (laser frame) is put in the world with each scan's pose."""
+    from socialfg.evaluation.real_scans import AnnotatedScans, score_positions
+
+    stamps = np.round(np.array([s.t for s in rec.scans]) * 1e9).astype(np.int64)
+    where = {int(v): i for i, v in enumerate(stamps)}
+    rows = [(k, where[int(v)]) for k, v in enumerate(annotated.stamp_ns) if int(v) in where]
+    if not rows:
+        raise InputError(f"--annotations: none of the {len(annotated)} annotated scans has a stamp of "
+                         f"{rec.source} (is it the same recording?)")
+    ks, idx = (np.array(v, dtype=np.int64) for v in zip(*rows))
+    person = []
+    for k, i in zip(ks, idx):
+        x, y, th = rec.scans[i].pose
+        c, s_ = np.cos(th), np.sin(th)
+        px, py = annotated.person[k]
+        person.append((x + c * px - s_ * py, y + s_ * px + c * py))
+    # scored in the world frame; the annotated region is a laser-frame notion, so it is not reported here
+    sub = AnnotatedScans(annotated.name, [rec.scans[i] for i in idx], annotated.stamp_ns[ks],
+                         [annotated.legs[k] for k in ks], np.asarray(person), (-180.0, 180.0))
+    out: dict[str, Any] = {"annotated": annotated.name, "scans_scored": int(len(idx))}
+    out["detector"] = {k: v for k, v in score_positions(sub, [est.detections[i].pos for i in idx]).as_dict().items()
+                       if k != "other_in_sector_per_scan"}
+    for name, per_scan in est.tracks.items():
+        out[name] = {k: v for k, v in score_positions(sub, [per_scan[i].pos for i in idx]).as_dict().items()
+                     if k != "other_in_sector_per_scan"}
+    return out
+
+
 def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, progress: Progress = _no_progress,
                      animation: str = "gif", truth=None, obstacles: Obstacles | None = None,
-                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                     extra: dict[str, Any] | None = None, annotated=None) -> dict[str, Any]:
     """Smooth a :class:`~socialfg.io.bags.Recording` and write everything into ``out``.
 
     Writes ``tracks.parquet``/``tracks.txt`` (the imputation's tracks: offline smoothed unless
@@ -99,6 +130,10 @@ def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, p
     tracker), ``hypotheses.parquet``, ``occupancy.npz``, ``summary.json``, ``config.json`` and an
     animation (``animation.gif`` or ``.mp4``, or none) with ``animation_frame.png`` (the scan with
     the most bridged tracks).
+
+    With ``annotated`` (:class:`~socialfg.evaluation.real_scans.AnnotatedScans` of the same
+    recording), ``summary.json`` also holds ``real_scans``: recall of the annotated person and
+    other detections / tracks per scan, for the detector and each tracker.
 
     Returns:
         The ``summary.json`` content.
@@ -130,6 +165,8 @@ def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, p
     }
     if truth is not None:
         summary["tracking"] = _track_scores(est, truth, range_max_m=cfg.sensing.range_max_m)
+    if annotated is not None:
+        summary["real_scans"] = _real_scan_scores(rec, est, annotated)
     if animation != "none":
         from socialfg.plotting.animation import write_animation, write_frame_png
 
@@ -149,12 +186,27 @@ def smooth_recording(rec, model: SocialModel, *, cfg: Config, out: str | Path, p
 
 def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = None, use_tf: bool = False,
                model: SocialModel, cfg: Config, out: str | Path, progress: Progress = _no_progress,
-               animation: str = "gif", max_scans: int | None = None) -> dict[str, Any]:
-    """``socialfg smooth --bag``: read a ROS1/ROS2 bag, smooth it, write the results into ``out``."""
+               animation: str = "gif", max_scans: int | None = None, background: bool = True,
+               annotations: str | Path | None = None) -> dict[str, Any]:
+    """``socialfg smooth --bag``: read a ROS1/ROS2 bag, smooth it, write the results into ``out``.
+
+    ``background`` (default on: a recorded bag is the real world) rejects detections on the
+    recording's static returns and confirms tracks by motion (``[background]``). ``annotations``:
+    an annotated bag of the same recording (``leg_tracker``'s ``*_extracted.bag``: LaserScans on
+    ``/training_scan``, legs on ``/leg_cluster_positions``), scored into ``summary.json``."""
+    from dataclasses import replace
+
     from socialfg.io.bags import read_bag
 
+    annotated = None
+    if annotations is not None:
+        from socialfg.evaluation.real_scans import read_annotated_bag
+
+        annotated = read_annotated_bag(annotations)
+    cfg = replace(cfg, background=replace(cfg.background, enabled=bool(background)))
     rec = read_bag(bag, scan_topic=scan_topic, odom_topic=odom_topic, use_tf=use_tf, max_scans=max_scans)
-    return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation)
+    return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation,
+                            annotated=annotated)
 
 
 def simulated_robot(scene: Scene, robot_id: int, *, cfg: Config, max_scans: int | None = None,

@@ -140,6 +140,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tf", action="store_true",
                    help="pose from /tf + /tf_static (odom -> base_link -> laser frame) instead of odometry")
     p.add_argument("--max-scans", type=int, default=None, help="only the first N scans")
+    p.add_argument("--background", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --bag: reject detections on the recording's static returns (furniture, walls) and "
+                        "confirm tracks only once they moved ([background] in the config)")
+    p.add_argument("--annotations", type=Path, default=None,
+                   help="with --bag: an annotated bag of the same recording (leg_tracker's *_extracted.bag, legs "
+                        "on /leg_cluster_positions); summary.json then scores the detector and the tracks")
     _add_data_args(p, required=False,
                    data_help="instead of --bag: a trajectory file whose --robot-id the simulated robot replaces")
     p.add_argument("--robot-id", type=int, default=None, help="with --data: agent id replaced by the robot")
@@ -369,8 +375,10 @@ def cmd_smooth(args: argparse.Namespace) -> int:
         model = api.load_model(args.ties_model)
         summary = api.smooth_bag(args.bag, scan_topic=args.scan_topic, odom_topic=args.odom_topic, use_tf=args.tf,
                                  model=model, cfg=cfg, out=args.out, progress=progress, animation=args.animation,
-                                 max_scans=args.max_scans)
+                                 max_scans=args.max_scans, background=args.background, annotations=args.annotations)
     else:
+        if args.annotations is not None:
+            raise InputError("smooth: --annotations goes with --bag (a simulated robot is scored against its crowd)")
         if args.robot_id is None:
             raise InputError("smooth: --data needs --robot-id (the pedestrian the robot replaces)")
         scene = _scene(args, cfg)

@@ -1,10 +1,13 @@
-"""Person detection from a 2-D scan: ``oracle`` (reads ground truth), ``geometric``, ``learned``.
+"""Person detection from a 2-D scan: ``oracle`` (reads ground truth), ``geometric``, ``learned``;
+:mod:`.background` rejects detections on static returns (furniture) of recorded scans.
 
 torch is imported only when the learned detector is built.
 """
 from __future__ import annotations
 
 from socialfg.config import DetectionConfig
+from socialfg.detection.background import (StaticReturnMap, reject_background, reject_background_sequence,
+                                           static_points)
 from socialfg.detection.base import Detector, nms
 from socialfg.detection.geometric import GeometricDetector
 from socialfg.detection.metrics import (average_precision, detection_scores, match_frame, peak_f1,
@@ -32,5 +35,6 @@ def make_detector(cfg: DetectionConfig):
                      "(choose geometric or learned; oracle reads the ground truth)")
 
 
-__all__ = ["Detector", "GeometricDetector", "average_precision", "check_scan", "detection_scores",
-           "make_detector", "match_frame", "nms", "oracle_detections", "peak_f1", "precision_recall"]
+__all__ = ["Detector", "GeometricDetector", "StaticReturnMap", "average_precision", "check_scan",
+           "detection_scores", "make_detector", "match_frame", "nms", "oracle_detections", "peak_f1",
+           "precision_recall", "reject_background", "reject_background_sequence", "static_points"]

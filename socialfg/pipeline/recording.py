@@ -65,6 +65,8 @@ class RecordingEstimate:
         hypotheses: J lists of refined hypotheses, best first.
         blind: the blind-spot grid of each imputed scan (J).
         timing_ms: per stage, milliseconds per scan (list over scans, or over imputed scans).
+        detections: per scan, the detections the trackers were given (above the score threshold,
+            after background rejection when it is on).
     """
 
     t: NDArray
@@ -76,6 +78,7 @@ class RecordingEstimate:
     hypotheses: list[list[Hypothesis]]
     blind: list
     timing_ms: dict[str, list[float]] = field(default_factory=dict)
+    detections: list = field(default_factory=list)
 
 
 def check_times(scans: Sequence[Scan], source: str = "recording") -> NDArray:
@@ -160,8 +163,13 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
     t = check_times(scans, source)
     hist = history_len(cfg, scan_period_s(t))
     surfaces = TieSurfaces.from_model(model.ties)
+    background = None
+    if cfg.background.enabled and cfg.background.offline:  # hindsight: the map of the whole recording
+        from socialfg.detection.background import StaticReturnMap
+
+        background = StaticReturnMap.from_scans(scans, cfg.background)
     robot = RobotPipeline(cfg, history_len=hist, trackers={"fg": GraphTracker.from_config(cfg, surfaces)},
-                          record=True)
+                          record=True, background=background)
     tracks: dict[str, list[Tracks]] = {"vanilla": [], "fg": []}
     timing: dict[str, list[float]] = {}
     advance = progress("scans", len(scans))
@@ -200,7 +208,8 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
             timing.setdefault(k, []).append(v)
         advance(1)
     poses = np.array([s.pose for s in scans], dtype=np.float64).reshape(-1, 3)
-    return RecordingEstimate(t, poses, tracks, primary, idx, occ, hyps, blinds, timing)
+    return RecordingEstimate(t, poses, tracks, primary, idx, occ, hyps, blinds, timing,
+                             detections=[s.detections for s in robot.inputs])
 
 
 def smooth_offline(inputs: Sequence[ScanInput], *, cfg: Config, surfaces, progress: Progress = _no_progress,

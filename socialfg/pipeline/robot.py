@@ -17,8 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from dataclasses import replace
+
 from socialfg.config import Config
 from socialfg.detection import make_detector
+from socialfg.detection.background import StaticReturnMap, reject_background
 from socialfg.sensing import BlindSpotMapper, blind_spot_grid, local_grid
 from socialfg.ties import classify_window, window_arrays
 from socialfg.tracking import Tracker, VanillaMOT
@@ -124,17 +127,27 @@ class RobotPipeline:
         trackers: extra trackers fed the same thresholded detections as the primary Vanilla-MOT
             (e.g. ``{"fg": GraphTracker(...)}``); their beliefs come in ``PerceivedFrame.beliefs``.
         record: keep every scan's :class:`ScanInput` in :attr:`inputs` (for offline smoothing).
+        background: with ``cfg.background.enabled``, the static-return map to reject detections on
+            (offline: built from the whole recording beforehand); None = one built online from the
+            scans seen so far. With the map on, Vanilla-MOT also confirms tracks by motion
+            (``background.confirm_motion_m``): what does not move is not a walking person.
 
     With the ``oracle`` detector (``cfg.detection.detector``) there is no detector and no tracker:
     :meth:`perceive` must be given the oracle's detections.
     """
 
     def __init__(self, cfg: Config, *, history_len: int, trackers: Mapping[str, Tracker] | None = None,
-                 record: bool = False) -> None:
+                 record: bool = False, background: StaticReturnMap | None = None) -> None:
         self.cfg = cfg
         self.oracle = cfg.detection.detector == "oracle"
         self.detector = None if self.oracle else make_detector(cfg.detection)
-        self.tracker = None if self.oracle else VanillaMOT(cfg.tracking)
+        bg = cfg.background
+        self.background = (background or StaticReturnMap(bg)) if bg.enabled and not self.oracle else None
+        self.background_online = self.background is not None and background is None
+        tracking = cfg.tracking
+        if self.background is not None and bg.confirm_motion_m > tracking.confirm_motion_m:
+            tracking = replace(tracking, confirm_motion_m=bg.confirm_motion_m)
+        self.tracker = None if self.oracle else VanillaMOT(tracking)
         self.extra = {} if self.oracle or not trackers else dict(trackers)
         self.mapper = BlindSpotMapper(cfg=cfg.sensing)
         self.history: deque = deque(maxlen=history_len)
@@ -170,6 +183,10 @@ class RobotPipeline:
             t2 = t3 = time.perf_counter()
         else:
             raw = self.detector.detect(scan)  # all scores: the detection metrics sweep the threshold
+            if self.background is not None:
+                if self.background_online:  # causal: this scan and the ones before it
+                    self.background.update(scan)
+                raw = reject_background(raw, self.background, cfg.background)
             t2 = time.perf_counter()
             kept = above_threshold(raw, cfg.detection.score_threshold)
             tracks = self.tracker.step(kept, t=t, blind=blind)

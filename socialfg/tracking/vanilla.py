@@ -18,6 +18,18 @@ Track life cycle (Choices, the paper is silent):
   as soon as it can no longer reach ``birth_hits`` in its window. Ids are handed out at
   confirmation, from 1 upwards, so the published ids are unique, increasing in order of
   confirmation and never reused (1-based like MOTChallenge's).
+- **motion confirmation** (``confirm_motion_m`` > 0, for real scans with furniture legs): a track
+  must also have moved: its filtered position, after a matched update, at least
+  ``confirm_motion_m`` from its birth position (the largest such distance so far counts, so the
+  condition latches). Choice: the filtered position, not the raw detections: the Kalman gain
+  damps the jitter of a detector on furniture (pair midpoint one scan, lone leg the next) while a
+  walker's steady motion passes. Measured on the four ``leg_tracker`` bags at 0.5 m without a
+  static map (script ``experiments/real_background.py``): raw displacement published 3.16 tracks
+  per scan on positive_3 against 2.21 filtered (the other bags within 0.1), for a person track
+  recall within 0.01 of the filtered one. A track with its hits
+  but not its motion stays tentative: the hits window no longer deletes it, only the coasting
+  rules below once it goes unmatched, so someone who stands still and then walks is confirmed
+  when they walk. With 0 (default) this rule is off and the tracker is the plain one.
 - **coasting**: a confirmed track without a detection in this frame is kept on its prediction
   (status ``COASTING``).
 - **deletion** of a track with no detection this frame, when (a) its last detection is more than
@@ -88,6 +100,8 @@ class VanillaMOT:
         self._id = np.zeros(0, dtype=np.int64)  # published id, -1 while tentative
         self._hits = np.zeros(0, dtype=np.int64)
         self._born = np.zeros(0, dtype=np.int64)  # frame of birth
+        self._birth_pos = np.zeros((0, 2))  # position at birth, metres (motion confirmation)
+        self._moved = np.zeros(0)  # largest filtered distance from the birth position so far, metres
         self._last_hit_t = np.zeros(0)  # seconds
         self._in_view_s = np.zeros(0)  # unassigned time spent predicted in seen-free cells
         self._matched = np.zeros(0, dtype=bool)  # has a detection in the current frame
@@ -104,6 +118,7 @@ class VanillaMOT:
     def _keep(self, keep: np.ndarray) -> None:
         self._x, self._P = self._x[keep], self._P[keep]
         self._id, self._hits, self._born = self._id[keep], self._hits[keep], self._born[keep]
+        self._birth_pos, self._moved = self._birth_pos[keep], self._moved[keep]
         self._last_hit_t, self._in_view_s = self._last_hit_t[keep], self._in_view_s[keep]
         self._matched, self._z = self._matched[keep], self._z[keep]
 
@@ -151,11 +166,13 @@ class VanillaMOT:
             self._hits[i] += 1
             self._last_hit_t[i] = t
             self._in_view_s[i] = 0.0
+            self._moved[i] = np.maximum(self._moved[i], np.linalg.norm(self._x[i, :2] - self._birth_pos[i], axis=1))
 
         # 4. delete: tentative tracks out of chances; unassigned tracks too old, missing in view,
-        #    or out of the window
+        #    or out of the window. A tentative track that has its hits (it waits for motion) is
+        #    left to the coasting rules; without motion confirmation none exists at this point.
         drop = np.zeros(len(self._x), dtype=bool)
-        tent = self._id < 0
+        tent = (self._id < 0) & (self._hits < cfg.birth_hits)
         remaining = cfg.birth_window - (self._frame - self._born + 1)
         drop |= tent & (self._hits + remaining < cfg.birth_hits)
         if len(free_t):
@@ -181,13 +198,18 @@ class VanillaMOT:
             self._id = np.concatenate([self._id, np.full(nb, -1, dtype=np.int64)])
             self._hits = np.concatenate([self._hits, np.ones(nb, dtype=np.int64)])
             self._born = np.concatenate([self._born, np.full(nb, self._frame, dtype=np.int64)])
+            self._birth_pos = np.concatenate([self._birth_pos, z[free_d]])
+            self._moved = np.concatenate([self._moved, np.zeros(nb)])
             self._last_hit_t = np.concatenate([self._last_hit_t, np.full(nb, t)])
             self._in_view_s = np.concatenate([self._in_view_s, np.zeros(nb)])
             self._matched = np.concatenate([self._matched, np.ones(nb, dtype=bool)])
             self._z = np.concatenate([self._z, z[free_d]])
 
-        # 6. confirm tentative tracks with enough hits; ids in order of confirmation
-        new = np.flatnonzero((self._id < 0) & (self._hits >= cfg.birth_hits))
+        # 6. confirm tentative tracks with enough hits (and motion); ids in order of confirmation
+        ready = (self._id < 0) & (self._hits >= cfg.birth_hits)
+        if cfg.confirm_motion_m > 0:
+            ready &= self._moved >= cfg.confirm_motion_m
+        new = np.flatnonzero(ready)
         if len(new):
             self._id[new] = np.arange(self._next_id, self._next_id + len(new))
             self._next_id += len(new)

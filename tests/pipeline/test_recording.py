@@ -53,8 +53,9 @@ def test_export_bag_round_trip_gives_the_same_tracks(setting, tmp_path):
     assert {f"robot_{robot}.bag", f"robot_{robot}_ros2", f"robot_{robot}_truth.csv"} <= names
     ref = _tracks(tmp_path / "direct")
     for bag in (f"robot_{robot}.bag", f"robot_{robot}_ros2"):
+        # the same settings as --data: no background map (smooth --bag's default is on)
         s = api.smooth_bag(tmp_path / "bags" / bag, scan_topic="/scan", odom_topic="/odom", model=model, cfg=cfg,
-                           out=tmp_path / bag, animation="none")
+                           out=tmp_path / bag, animation="none", background=False)
         assert s["scans"] == N_SCANS and s["pose_source"] == "odom"
         _same_tracks(ref, _tracks(tmp_path / bag))
     assert direct["tracking"]["fg_offline"]["idf1"] > 0.3  # scored against the crowd (sanity, not a claim)
