@@ -42,6 +42,15 @@ class SensingConfig:
     still_speed_mps: float = 0.1  # below this the heading is held
     cells_per_m: float = 8.0  # paper: 8 cells/m
     window_half_m: float = 8.0  # local window = square of side 2 * this, centred on the robot
+    # Realism (sensing/clutter.py, sensing/lidar.py); every default is off and leaves scans and the
+    # noise stream bit-identical to the paper's simulator. configs/realistic.toml turns them on.
+    clutter_per_100m2: float = 0.0  # static clutter objects per 100 m^2 of free floor (0 = none)
+    clutter_clearance_m: float = 0.5  # no clutter within this of any recorded trajectory point
+    range_noise_per_m: float = 0.0  # noise std = range_noise_std_m + this * range
+    mixed_pixel_prob: float = 0.0  # chance that the background ray at a depth edge returns in between
+    grazing_dropout_deg: float = 90.0  # returns drop out more and more beyond this incidence (>= 90 = off)
+    range_resolution_m: float = 0.0  # readings rounded to this step, as a driver's 1 mm (0 = exact)
+    drop_out_of_range: bool = False  # noisy reading outside [range_min_m, range_max_m] = no return, as a driver
 
 
 @dataclass(frozen=True)
@@ -90,6 +99,24 @@ class TrackingConfig:
     max_coast_s: float = 1.5  # delete after this long unassigned
     max_coast_in_view_s: float = 0.5  # ... or this long while it should be visible
     init_vel_std_mps: float = 1.0
+    confirm_motion_m: float = 0.0  # a track is confirmed only once it moved this far from its birth (0 = hits only)
+
+
+@dataclass(frozen=True)
+class BackgroundConfig:
+    """Static-return map of recorded scans (detection.background): what does not move for a long
+    time is not a walking person. Off by default on simulated robots (their scenes have no clutter)."""
+
+    enabled: bool = False  # reject detections on static returns (smooth --bag turns it on with --background)
+    cell_m: float = 0.1  # m, cell side of the static-return map (world frame; laser frame when no pose)
+    min_observed: int = 20  # scans that must have seen a cell before it can be called static
+    static_ratio: float = 0.5  # a cell is static when hit in at least this fraction of the scans that saw it
+    radius_m: float = 0.3  # m, a detection is background when a static cell lies within this of its centre
+    # (0.2 -> 0.3 on the training bags positive_3 / positive_6: other detections 1.66 -> 1.00, 0.55 -> 0.37
+    # per scan, person recall -0.005; furniture detections sit between two legs or behind one)
+    confirm_motion_m: float = 0.3  # with the map on, Vanilla-MOT also confirms a track only once it moved this far
+    offline: bool = True  # a whole recording: the map from every scan (hindsight); false = only past scans
+    no_return_free_m: float = 8.0  # m, a ray without a return counts as seeing free space out to this (0 = sees nothing)
 
 
 @dataclass(frozen=True)
@@ -282,6 +309,7 @@ class Config:
     sensing: SensingConfig = field(default_factory=SensingConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    background: BackgroundConfig = field(default_factory=BackgroundConfig)
     ties: TiesConfig = field(default_factory=TiesConfig)
     communities: CommunityConfig = field(default_factory=CommunityConfig)
     imputation: ImputationConfig = field(default_factory=ImputationConfig)
@@ -309,9 +337,14 @@ _POSITIVE = {
     "evaluation.kernel_sigma_m", "evaluation.match_radius_m", "evaluation.eval_period_s",
     "communities.knn_k", "communities.beta", "pcf.sigma_m", "pcf.r_min_m", "pcf.r_max_m", "pcf.r_step_m",
     "pcf.tolerance", "pcf.relax_factor", "pcf.max_failures", "pcf.max_darts", "pcf.train_frame_stride",
+    "background.cell_m", "background.min_observed",
 }
-_NON_NEGATIVE = {"smoothing.impute_period_s", "smoothing.hypotheses"}
-_UNIT_INTERVAL = {"data.train_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence"}
+_NON_NEGATIVE = {"smoothing.impute_period_s", "smoothing.hypotheses", "tracking.confirm_motion_m", "background.radius_m",
+                 "background.confirm_motion_m", "background.no_return_free_m",
+                 "sensing.clutter_per_100m2", "sensing.clutter_clearance_m", "sensing.range_noise_per_m",
+                 "sensing.grazing_dropout_deg", "sensing.range_resolution_m"}
+_UNIT_INTERVAL = {"background.static_ratio", "data.train_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence",
+                  "sensing.mixed_pixel_prob"}
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:
