@@ -11,12 +11,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import SensingConfig
+from socialfg.sensing.clutter import ClutterLayout
 from socialfg.types import Obstacles, Scan
 
 log = logging.getLogger(__name__)
 
 GOLDEN_RATIO = (1.0 + 5.0**0.5) / 2.0
 WALKING_SPEED_MPS = 1.3  # the speed at which the gait swing reaches ``gait_swing_m``
+#: A depth step of at least this between neighbouring rays is an edge where pixels may mix (m):
+#: several times the ~1 cm range noise, so noise on a flat surface is not taken for an edge.
+MIXED_PIXEL_MIN_JUMP_M = 0.05
 
 
 def scan_angles(cfg: SensingConfig) -> NDArray:
@@ -172,7 +176,8 @@ def ray_segment_hit(origin: NDArray, directions: NDArray, segments: NDArray) -> 
 
 
 def simulate_scan(pose: NDArray, circles: NDArray, owner: NDArray, obstacles: Obstacles, *,
-                  t: float, cfg: SensingConfig, rng: np.random.Generator | None = None) -> Scan:
+                  t: float, cfg: SensingConfig, rng: np.random.Generator | None = None,
+                  clutter: ClutterLayout | None = None) -> Scan:
     """Cast the LiDAR's rays against people's circles and the walls; keep each ray's nearest hit.
 
     A nearest hit closer than ``range_min_m`` or farther than ``range_max_m`` gives no return
@@ -180,6 +185,20 @@ def simulate_scan(pose: NDArray, circles: NDArray, owner: NDArray, obstacles: Ob
     ``range_noise_std_m`` (clipped at ``range_min_m``) and each ray drops out with probability
     ``dropout_prob`` (``inf``, -1); one normal and one uniform draw per ray are always taken, so the
     stream does not depend on the scene. Without ``rng`` the scan is exact.
+
+    Realism (each off by its ``SensingConfig`` default, which leaves the scan and the number of
+    draws exactly as described above; the extra draws of an option come after those two, and only
+    when it is on, again a fixed number per ray):
+
+    * ``clutter``: its circles are cast as static objects (``hit_agent`` -1), its segments as walls;
+      a ray whose first crossing is a glass pane gets no return (nor sees what is behind).
+    * ``range_noise_per_m``: noise std ``range_noise_std_m + range_noise_per_m * r`` (no extra draw).
+    * ``mixed_pixel_prob``: :func:`mixed_pixels` (two uniform draws per ray).
+    * ``grazing_dropout_deg`` < 90: :func:`grazing_dropout_prob` (one uniform draw per ray).
+    * ``drop_out_of_range``: a noisy reading outside ``[range_min_m, range_max_m]`` is no return
+      (a real driver's behaviour) instead of being clipped at ``range_min_m``.
+    * ``range_resolution_m`` > 0: readings rounded to that step, as a driver reports them (also
+      without ``rng``).
 
     Args:
         pose: (3,) float64, x, y metres and theta radians, world frame.
@@ -189,6 +208,7 @@ def simulate_scan(pose: NDArray, circles: NDArray, owner: NDArray, obstacles: Ob
         t: seconds, stored on the scan.
         cfg: sensing config.
         rng: optional generator for noise and dropouts.
+        clutter: optional static clutter (:func:`~socialfg.sensing.clutter.clutter_layout`).
     Returns:
         Scan with ``angles`` from :func:`scan_angles`, ``ranges`` (R,) metres and ``hit_agent`` (R,).
     """
@@ -198,6 +218,15 @@ def simulate_scan(pose: NDArray, circles: NDArray, owner: NDArray, obstacles: Ob
     r = len(angles)
     circles = np.asarray(circles, dtype=np.float64).reshape(-1, 3)
     owner = np.asarray(owner, dtype=np.int64).reshape(-1)
+    segments = obstacles.segments
+    if clutter is not None:
+        circles = np.concatenate([circles, clutter.circles])
+        owner = np.concatenate([owner, np.full(len(clutter.circles), -1, dtype=np.int64)])
+        segments = np.concatenate([segments, clutter.segment_pairs()])
+    grazing = rng is not None and cfg.grazing_dropout_deg < 90.0
+    mixing = rng is not None and cfg.mixed_pixel_prob > 0.0
+    cos_inc = np.ones(r)  # cosine of the incidence angle at each ray's hit (grazing dropouts only)
+    surface = np.full(r, -1, dtype=np.int64)  # what each ray hit: circle c, segment C + k (mixed pixels only)
 
     ranges = np.full(r, np.inf)
     hit = np.full(r, -1, dtype=np.int64)
@@ -208,21 +237,120 @@ def simulate_scan(pose: NDArray, circles: NDArray, owner: NDArray, obstacles: Ob
         first = np.r_[True, ray[1:] != ray[:-1]]
         ranges[ray[first]] = s[first]
         hit[ray[first]] = owner[circle[first]]
-    if len(obstacles.segments):
+        surface[ray[first]] = circle[first]
+        if grazing:
+            rf, cf = ray[first], circle[first]
+            u = np.column_stack([np.cos(angles[rf] + pose[2]), np.sin(angles[rf] + pose[2])])
+            normal = (origin + s[first][:, None] * u - circles[cf, :2]) / circles[cf, 2:3]
+            cos_inc[rf] = np.abs(np.sum(normal * u, axis=1))
+    if len(segments) or (clutter is not None and len(clutter.glass)):
         world = angles + pose[2]
         dirs = np.column_stack([np.cos(world), np.sin(world)])
-        wall = ray_segment_hit(origin, dirs, obstacles.segments).min(axis=1)
+    if len(segments):
+        dist = ray_segment_hit(origin, dirs, segments)
+        wall = dist.min(axis=1)
         closer = wall < ranges
         ranges = np.where(closer, wall, ranges)
         hit = np.where(closer, -1, hit)
+        if grazing or mixing:
+            k = np.argmin(dist, axis=1)
+            surface = np.where(closer, len(circles) + k, surface)
+        if grazing:
+            e = segments[:, 1] - segments[:, 0]
+            e = e / np.hypot(e[:, 0], e[:, 1])[:, None]
+            cos_seg = np.abs(dirs[:, 0] * e[k, 1] - dirs[:, 1] * e[k, 0])  # |u x e| = cos(incidence)
+            cos_inc = np.where(closer, cos_seg, cos_inc)
+    if clutter is not None and len(clutter.glass):
+        pane = ray_segment_hit(origin, dirs, clutter.glass_pairs()).min(axis=1)
+        blocked = pane < ranges
+        ranges = np.where(blocked, np.inf, ranges)
+        hit = np.where(blocked, -1, hit)
     out = (ranges < cfg.range_min_m) | (ranges > cfg.range_max_m)
     ranges = np.where(out, np.inf, ranges)
     hit = np.where(out, -1, hit)
 
     if rng is not None:
-        noise = rng.normal(0.0, 1.0, size=r) * cfg.range_noise_std_m
+        z = rng.normal(0.0, 1.0, size=r)
         drop = rng.random(r) < cfg.dropout_prob
-        ranges = np.where(np.isfinite(ranges), np.maximum(ranges + noise, cfg.range_min_m), np.inf)
+        if mixing:
+            mix_u, mix_w = rng.random(r), rng.random(r)
+            closed = ray_layout(angles)[2]
+            ranges = mixed_pixels(ranges, surface, mix_u < cfg.mixed_pixel_prob, mix_w, closed=closed)
+        if grazing:
+            drop |= rng.random(r) < grazing_dropout_prob(cos_inc, cfg.grazing_dropout_deg)
+        if cfg.range_noise_per_m > 0.0:
+            noise = z * (cfg.range_noise_std_m + cfg.range_noise_per_m * np.where(np.isfinite(ranges), ranges, 0.0))
+        else:
+            noise = z * cfg.range_noise_std_m
+        if cfg.drop_out_of_range:
+            noisy = ranges + noise
+            valid = np.isfinite(ranges) & (noisy >= cfg.range_min_m) & (noisy <= cfg.range_max_m)
+            ranges = np.where(valid, noisy, np.inf)
+            hit = np.where(valid, hit, -1)
+        else:
+            ranges = np.where(np.isfinite(ranges), np.maximum(ranges + noise, cfg.range_min_m), np.inf)
         ranges = np.where(drop, np.inf, ranges)
         hit = np.where(drop, -1, hit)
+    if cfg.range_resolution_m > 0.0:
+        ranges = np.where(np.isfinite(ranges), np.round(ranges / cfg.range_resolution_m) * cfg.range_resolution_m,
+                          np.inf)
     return Scan(t=float(t), pose=pose, angles=angles, ranges=ranges, hit_agent=hit)
+
+
+def mixed_pixels(ranges: NDArray, surface: NDArray, event: NDArray, weight: NDArray, *, closed: bool) -> NDArray:
+    r"""Mixed pixels (veiling) at depth edges: the background ray beside an edge returns in between.
+
+    A beam has a footprint; where it straddles a depth edge the echoes of the near (foreground) and
+    far (background) surface merge, and the driver reports a range between them. Choice: the ray
+    that changes is the *background* one next to the edge (its footprint clips the foreground
+    object), so the object keeps its points and a stray point trails behind its edge, the artefact
+    ROS's ``ScanShadowsFilter`` removes. A ray is at an edge when a neighbour hit another surface
+    (the simulator knows which: so an oblique wall, whose neighbouring ranges also differ, is no
+    edge) at least :data:`MIXED_PIXEL_MIN_JUMP_M` nearer; with two such neighbours the nearer is
+    the foreground.
+    Where the ``event`` flag is set the range becomes :math:`r_f + w (r_b - r_f)`. Rays without a
+    return, or beside one, never mix (an echo cannot merge with nothing).
+
+    Args:
+        ranges: (R,) metres, ``inf`` = no return (exact ranges, before noise).
+        surface: (R,) int64 id of the surface each ray hit (any ids; equal = same surface).
+        event: (R,) bool, whether an edge ray mixes (drawn with ``mixed_pixel_prob``).
+        weight: (R,) in [0, 1], the mixing weight ``w`` of each ray.
+        closed: the fan closes a full turn (the first and last ray are neighbours).
+    Returns:
+        (R,) metres.
+    """
+    if closed:
+        left, right = np.roll(ranges, 1), np.roll(ranges, -1)
+        s_left, s_right = np.roll(surface, 1), np.roll(surface, -1)
+    else:
+        left, right = np.r_[np.inf, ranges[:-1]], np.r_[ranges[1:], np.inf]
+        s_left, s_right = np.r_[-1, surface[:-1]], np.r_[surface[1:], -1]
+    # A neighbour on the same surface is no foreground.
+    left = np.where(s_left == surface, np.inf, left)
+    right = np.where(s_right == surface, np.inf, right)
+    fg = np.minimum(left, right)
+    edge = np.isfinite(ranges) & (fg <= ranges - MIXED_PIXEL_MIN_JUMP_M) & event
+    with np.errstate(invalid="ignore"):  # inf - inf where nothing returned; masked by ``edge``
+        return np.where(edge, fg + weight * (ranges - fg), ranges)
+
+
+def grazing_dropout_prob(cos_incidence: NDArray, grazing_deg: float) -> NDArray:
+    r"""Probability that a return is lost at incidence angle :math:`lpha` (0 = head-on).
+
+    :math:`p = \max(0, 1 - \coslpha / \coslpha_g)`: 0 up to :math:`lpha_g` = ``grazing_deg``,
+    1 at 90°. Choice: a diffuse (Lambertian) surface echoes power :math:`\propto \coslpha`; if
+    the echo power at which a return is still detected is spread uniformly over the surfaces of a
+    scene, up to the power at :math:`lpha_g`, the chance of losing a return is this ramp.
+    ``grazing_deg >= 90`` gives 0 everywhere.
+
+    Args:
+        cos_incidence: (R,) :math:`|\coslpha|` of each ray's hit (1 where nothing was hit).
+        grazing_deg: degrees.
+    Returns:
+        (R,) probabilities in [0, 1].
+    """
+    if grazing_deg >= 90.0:
+        return np.zeros_like(np.asarray(cos_incidence, dtype=np.float64))
+    c_g = np.cos(np.deg2rad(grazing_deg))
+    return np.clip(1.0 - np.asarray(cos_incidence, dtype=np.float64) / c_g, 0.0, 1.0)
