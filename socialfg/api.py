@@ -190,7 +190,9 @@ def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = Non
                annotations: str | Path | None = None) -> dict[str, Any]:
     """``socialfg smooth --bag``: read a ROS1/ROS2 bag, smooth it, write the results into ``out``.
 
-    ``background`` (default on: a recorded bag is the real world) rejects detections on the
+    The learned detector defaults to the real-scan checkpoint (``drspaam_real.pt``, ``make
+    detector``) unless ``detection.checkpoint`` names one. ``background`` (default on: a recorded
+    bag is the real world) rejects detections on the
     recording's static returns and confirms tracks by motion (``[background]``). ``annotations``:
     an annotated bag of the same recording (``leg_tracker``'s ``*_extracted.bag``: LaserScans on
     ``/training_scan``, legs on ``/leg_cluster_positions``), scored into ``summary.json``."""
@@ -204,6 +206,11 @@ def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = Non
 
         annotated = read_annotated_bag(annotations)
     cfg = replace(cfg, background=replace(cfg.background, enabled=bool(background)))
+    if cfg.detection.detector == "learned" and not cfg.detection.checkpoint:
+        from socialfg.detection.learned import REAL_CHECKPOINT
+
+        if REAL_CHECKPOINT.is_file():  # recorded scans are the real world: the detector trained on real scans too
+            cfg = replace(cfg, detection=replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT)))
     rec = read_bag(bag, scan_topic=scan_topic, odom_topic=odom_topic, use_tf=use_tf, max_scans=max_scans)
     return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation,
                             annotated=annotated)
@@ -264,3 +271,44 @@ def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path, max
 
 __all__ = ["evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
            "recording_config", "run_rngs", "simulated_robot", "smooth_bag", "smooth_dataset", "smooth_recording"]
+
+
+def train_detector_checkpoint(data: list[str | Path], *, cfg: Config, out: str | Path, real: str | Path | None = None,
+                              init: str | Path | None = None, real_weight: float = 3.0,
+                              real_person_weight: float = 10.0, command: str = "",
+                              progress: Progress = _no_progress) -> dict[str, Any]:
+    """``socialfg train-detector``: train the learned detector and write its checkpoint.
+
+    Simulated scans of the training split of each ``data`` file; with ``real`` (a folder of
+    ``leg_tracker`` annotated bags) the points of its *training* bags
+    (:data:`socialfg.evaluation.real_scans.TRAIN_BAGS`) join them; ``init`` starts from a checkpoint
+    (fine-tuning). The checkpoint's ``metrics`` record the data, the real bags, the split, the seed,
+    the config hash and ``command``.
+
+    Returns:
+        The last epoch's metrics.
+    """
+    from socialfg.data import load_scene
+    from socialfg.detection.learned import load_checkpoint
+    from socialfg.detection.training import save_checkpoint, train_detector
+    from socialfg.learning.model import code_version, config_hash
+
+    scenes = [load_scene(Path(p), cfg=cfg.data) for p in data]
+    anns = []
+    if real is not None:
+        from socialfg.evaluation.real_scans import TRAIN_BAGS, read_annotated_bag, real_bag_paths
+
+        bags = real_bag_paths(real)
+        missing = [b for b in TRAIN_BAGS if b not in bags]
+        if missing:
+            raise InputError(f"--real {real}: no {', '.join(m + '_extracted.bag' for m in missing)} there")
+        anns = [read_annotated_bag(bags[b]) for b in TRAIN_BAGS]
+    payload, history = train_detector(scenes, cfg=cfg, rng=np.random.default_rng(cfg.seed), progress=progress,
+                                      real=anns, real_weight=real_weight, real_person_weight=real_person_weight,
+                                      init=load_checkpoint(init) if init is not None else None)
+    payload["metrics"].update(data=", ".join(str(p) for p in data), split=f"training split, first "
+                              f"{cfg.data.train_fraction:.0%} of each recording",
+                              init=str(init) if init is not None else "", command=command,
+                              config_hash=config_hash(cfg), code_version=code_version())
+    save_checkpoint(payload, out)
+    return history[-1] if history else {}

@@ -177,6 +177,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="checkpoint file to write (.pt)")
     p.add_argument("--scans", type=int, default=None, help="training scans in all (config: detection.train_scans)")
     p.add_argument("--epochs", type=int, default=None, help="epochs (config: detection.train_epochs)")
+    p.add_argument("--real", type=Path, default=None,
+                   help="folder of annotated real bags (leg_tracker *_extracted.bag): its training bags "
+                        "positive_3 and positive_6 join the simulated scans (positive_4, positive_7 validate)")
+    p.add_argument("--real-weight", type=float, default=3.0, help="loss weight of a real point")
+    p.add_argument("--real-person-weight", type=float, default=10.0, help="... times this for a real person point")
+    p.add_argument("--init", type=Path, default=None, help="checkpoint to start from (fine-tuning)")
     p.add_argument("--config", type=Path, default=None, help="TOML config file")
     p.add_argument("--seed", type=int, default=None, help="root random seed")
 
@@ -406,11 +412,10 @@ def cmd_export_bag(args: argparse.Namespace) -> int:
 
 
 def cmd_train_detector(args: argparse.Namespace) -> int:
-    import numpy as np
+    import shlex
 
+    from socialfg import api
     from socialfg.config import merge_config
-    from socialfg.data import load_scene
-    from socialfg.detection.training import save_checkpoint, train_detector
 
     cfg = _config(args)
     over = {}
@@ -420,12 +425,10 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         over["train_epochs"] = args.epochs
     if over:
         cfg = merge_config(cfg, {"detection": over})
-    scenes = [load_scene(Path(p.strip()), cfg=cfg.data) for p in args.data.split(",") if p.strip()]
-    payload, history = train_detector(scenes, cfg=cfg, rng=np.random.default_rng(cfg.seed),
-                                      progress=_progress_factory(args.quiet))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(payload, args.out)
-    last = history[-1] if history else {}
+    last = api.train_detector_checkpoint(
+        [Path(p.strip()) for p in args.data.split(",") if p.strip()], cfg=cfg, out=args.out, real=args.real,
+        init=args.init, real_weight=args.real_weight, real_person_weight=args.real_person_weight,
+        command="socialfg " + shlex.join(sys.argv[1:]), progress=_progress_factory(args.quiet))
     print(f"wrote {args.out}; last epoch: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()
                                                          if isinstance(v, float)))
     return 0

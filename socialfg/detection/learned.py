@@ -37,7 +37,10 @@ log = logging.getLogger(__name__)
 
 CHECKPOINT_FORMAT = "socialfg-drspaam-1"
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "drspaam_small.pt"
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "drspaam_small.pt"  # simulated scans only (the README's simulated tables)
+# simulated scans with clutter + the real training bags, fine-tuned from the above (make detector);
+# smooth --bag's default: recorded scans are the real world
+REAL_CHECKPOINT = CHECKPOINT_DIR / "drspaam_real.pt"
 DEFAULT_CHANNELS = (16, 32, 64)
 DEFAULT_MEMORY_K = 5  # memory: previous-scan rays within +-k of the current ray (DR-SPAAM: a window)
 LEAKY_SLOPE = 0.1
