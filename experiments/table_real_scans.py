@@ -4,7 +4,9 @@ Per annotated bag (training bags positive_3, positive_6; validation bags positiv
 never trained or tuned on): recall of the annotated person (a detection within 0.5 m of the mean of
 its legs) and the other detections per scan, at the operating threshold (``score_threshold`` 0.5),
 for the geometric detector, the simulated-scan checkpoint (``drspaam_small.pt``) and the real-scan
-checkpoint (``drspaam_real.pt``); then ``smooth --bag`` on the full recording (``positive_N.bag``)
+checkpoint (``drspaam_real.pt``), without and with its memory (as ``smooth --bag`` runs it on a
+still scanner: ``detection.stationary_memory_alpha``); a sweep of the score threshold of the last;
+then ``smooth --bag`` on the full recording (``positive_N.bag``)
 with the real-scan detector and background rejection, scored on the annotated scans: detections
 after rejection, Vanilla-MOT's confirmed tracks, the online fg tracker's and the offline smoother's
 tracks. Runtime: about 2 minutes on one core.
@@ -34,12 +36,33 @@ def detector_rows(cfg, anns) -> list[dict]:
     rows = []
     for label, over in (("geometric", {"detector": "geometric"}),
                         ("learned, simulated scans", {"detector": "learned", "checkpoint": str(DEFAULT_CHECKPOINT)}),
-                        ("learned, + real scans", {"detector": "learned", "checkpoint": str(REAL_CHECKPOINT)})):
+                        ("learned, + real scans", {"detector": "learned", "checkpoint": str(REAL_CHECKPOINT)}),
+                        ("learned, + real scans, memory", {"detector": "learned", "checkpoint": str(REAL_CHECKPOINT),
+                                                           "use_memory": True,
+                                                           "memory_alpha": cfg.detection.stationary_memory_alpha})):
         det = make_detector(dataclasses.replace(cfg.detection, **over))
         for name, ann in anns.items():
             s = score_positions(ann, detection_positions(det, ann, threshold=cfg.detection.score_threshold))
             rows.append({"bag": name, "part": "training" if name in TRAIN_BAGS else "validation",
                          "detector": label, **s.as_dict()})
+    return rows
+
+
+THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+
+
+def threshold_rows(cfg, anns) -> list[dict]:
+    """Recall / other detections per scan of the real-scan detector with memory at each threshold."""
+    det = make_detector(dataclasses.replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT), use_memory=True,
+                                            memory_alpha=cfg.detection.stationary_memory_alpha))
+    rows = []
+    for name, ann in anns.items():
+        det.reset()
+        dets = [det.detect(s) for s in ann.scans]
+        for th in THRESHOLDS:
+            s = score_positions(ann, [d.pos[d.score >= th] for d in dets])
+            rows.append({"bag": name, "part": "training" if name in TRAIN_BAGS else "validation", "threshold": th,
+                         **s.as_dict()})
     return rows
 
 
@@ -59,7 +82,7 @@ def smoothing_rows(cfg, anns, out: Path) -> list[dict]:
     return rows
 
 
-def markdown(det_rows: list[dict], sm_rows: list[dict]) -> str:
+def markdown(det_rows: list[dict], sm_rows: list[dict], th_rows: list[dict]) -> str:
     f = lambda v: f"{v:.3f}"  # noqa: E731
     lines = ["| bag (part, annotated scans) | detector | recall | other detections / scan |", "|---|---|---|---|"]
     for r in det_rows:
@@ -71,7 +94,72 @@ def markdown(det_rows: list[dict], sm_rows: list[dict]) -> str:
         cells = [f"{f(r[k + '_recall'])} / {r[k + '_other_per_scan']:.2f}"
                  for k in ("detector", "vanilla", "fg", "fg_offline")]
         lines.append(f"| {r['bag']} ({r['part']}) | {r['scans']} | " + " | ".join(cells) + " |")
+    lines += ["", "| bag (part) | " + " | ".join(f"threshold {t}" for t in THRESHOLDS) + " |",
+              "|---|" + "---|" * len(THRESHOLDS)]
+    for name in dict.fromkeys(r["bag"] for r in th_rows):
+        rs = [r for r in th_rows if r["bag"] == name]
+        lines.append(f"| {name} ({rs[0]['part']}) | " + " | ".join(f"{f(r['recall'])} / {r['other_per_scan']:.2f}"
+                                                              for r in rs) + " |")
     return "\n".join(lines) + "\n"
+
+
+def figure(cfg, ann, smooth_dir: Path, out: Path, *, name: str = "positive_4") -> Path:
+    """One annotated scan of a validation bag: the returns, the static-return map, the detections
+    before and after background rejection, the offline smoother's tracks and the annotated person."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    from socialfg.detection.background import StaticReturnMap, reject_background
+    from socialfg.io.bags import read_bag
+
+    rec = read_bag(BAGS / f"{name}.bag", scan_topic=FULL_BAG_TOPIC[name])
+    det = make_detector(dataclasses.replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT), use_memory=True,
+                                            memory_alpha=cfg.detection.stationary_memory_alpha))
+    bg = dataclasses.replace(cfg.background, enabled=True)
+    static = StaticReturnMap.from_scans(rec.scans, bg)
+    stamps = np.round(np.array([s.t for s in rec.scans]) * 1e9).astype(np.int64)
+    where = {int(v): i for i, v in enumerate(stamps)}
+    pick = {where[int(v)]: k for k, v in enumerate(ann.stamp_ns) if int(v) in where}
+    raw = []
+    for s in rec.scans:  # in time order: the memory needs the scans before
+        d = det.detect(s)
+        raw.append(d)
+    kept = [reject_background(d, static, bg) for d in raw]
+    th = cfg.detection.score_threshold
+    n_rej = {i: int((raw[i].score >= th).sum() - (kept[i].score >= th).sum()) for i in pick}
+    i = max(n_rej, key=lambda j: (n_rej[j], -j))
+    tab = pq.read_table(smooth_dir / name / "tracks.parquet").to_pydict()
+    sel = np.asarray(tab["scan_index"]) == i
+    fig, ax = plt.subplots(figsize=(7.5, 7))
+    pts = rec.scans[i].points()
+    cells = static.static_cells()
+    ax.scatter(cells[:, 0], cells[:, 1], s=14, marker="s", color="0.85", label="static-return map (whole recording)")
+    ax.scatter(pts[:, 0], pts[:, 1], s=3, color="k", label="LiDAR returns")
+    k = kept[i].pos[kept[i].score >= th]
+    r = raw[i].pos[raw[i].score >= th]
+    r = r[~np.any(np.all(np.isclose(r[:, None], k[None]), axis=-1), axis=1)] if len(k) else r
+    ax.scatter(r[:, 0], r[:, 1], s=70, marker="x", color="tab:red", label="detections on static returns (rejected)")
+    ax.scatter(k[:, 0], k[:, 1], s=120, marker="+", color="tab:blue", label="detections kept", zorder=5)
+    ax.scatter(np.asarray(tab["x"])[sel], np.asarray(tab["y"])[sel], s=160, facecolors="none", edgecolors="tab:olive",
+               linewidths=2, label="tracks (offline smoother)")
+    p = ann.person[pick[i]]
+    ax.scatter([p[0]], [p[1]], s=120, marker="*", color="tab:green", label="annotated person (mean of legs)")
+    ax.scatter([0], [0], s=80, marker=">", color="tab:green")
+    ax.set_xlim(-4, 6)
+    ax.set_ylim(-6, 4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m] (laser frame)")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{name}.bag (real, validation), scan {i}: {n_rej[i]} furniture detections rejected")
+    ax.legend(loc="lower right", fontsize=8)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,11 +169,20 @@ def main(argv: list[str] | None = None) -> int:
     cfg = load_config()
     anns = {n: read_annotated_bag(p) for n, p in real_bag_paths(BAGS).items()}
     det_rows = detector_rows(cfg, anns)
+    th_rows = threshold_rows(cfg, anns)
     sm_rows = smoothing_rows(cfg, anns, args.out / "smooth")
-    md = markdown(det_rows, sm_rows)
+    # positive_5 has no annotation: it must only run through
+    s5 = api.smooth_bag(BAGS / "positive_5.bag", scan_topic=FULL_BAG_TOPIC["positive_5"], model=api.load_model(None),
+                        cfg=cfg, out=args.out / "smooth" / "positive_5", animation="none")
+    sm_rows.append({"bag": "positive_5", "part": "unannotated", "scans": s5["scans"],
+                    "people_tracked": s5["people_tracked"]["fg_offline"]})
+    md = markdown(det_rows, [r for r in sm_rows if "scored" in r], th_rows)
+    md += (f"\npositive_5 (no annotation): {s5['scans']} scans smoothed, "
+           f"{s5['people_tracked']['fg_offline']} tracks (fg_offline).\n")
     print(md)
-    write_json(args.out / "table_real_scans.json", {"detectors": det_rows, "smoothing": sm_rows})
+    write_json(args.out / "table_real_scans.json", {"detectors": det_rows, "thresholds": th_rows, "smoothing": sm_rows})
     (args.out / "table_real_scans.md").write_text(md)
+    print("wrote", figure(cfg, anns["positive_4"], args.out / "smooth", args.out / "real_scan.png"))
     return 0
 
 

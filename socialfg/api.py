@@ -191,7 +191,8 @@ def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = Non
     """``socialfg smooth --bag``: read a ROS1/ROS2 bag, smooth it, write the results into ``out``.
 
     The learned detector defaults to the real-scan checkpoint (``drspaam_real.pt``, ``make
-    detector``) unless ``detection.checkpoint`` names one. ``background`` (default on: a recorded
+    detector``) unless ``detection.checkpoint`` names one; on a bag without a pose source (a
+    stationary scanner) its memory is on (``detection.stationary_memory_alpha``). ``background`` (default on: a recorded
     bag is the real world) rejects detections on the
     recording's static returns and confirms tracks by motion (``[background]``). ``annotations``:
     an annotated bag of the same recording (``leg_tracker``'s ``*_extracted.bag``: LaserScans on
@@ -212,6 +213,10 @@ def smooth_bag(bag: str | Path, *, scan_topic: str, odom_topic: str | None = Non
         if REAL_CHECKPOINT.is_file():  # recorded scans are the real world: the detector trained on real scans too
             cfg = replace(cfg, detection=replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT)))
     rec = read_bag(bag, scan_topic=scan_topic, odom_topic=odom_topic, use_tf=use_tf, max_scans=max_scans)
+    alpha = cfg.detection.stationary_memory_alpha
+    if rec.pose_source == "none" and cfg.detection.detector == "learned" and alpha > 0:
+        # a stationary scanner: consecutive scans' rays see the same place, the memory's assumption
+        cfg = replace(cfg, detection=replace(cfg.detection, use_memory=True, memory_alpha=alpha))
     return smooth_recording(rec, model, cfg=cfg, out=out, progress=progress, animation=animation,
                             annotated=annotated)
 

@@ -74,6 +74,11 @@ class DetectionConfig:
     cutout_depth_m: float = 1.0
     use_memory: bool = False  # spatial-attention memory over past scans (DR-SPAAM)
     memory_alpha: float = 0.5
+    # smooth --bag of a stationary scanner (no pose source: the rays of consecutive scans align, as the
+    # memory assumes; it has no ego-motion compensation): memory on at this alpha (0 = leave use_memory).
+    # Chosen on the training bags positive_3 / positive_6 by mean(recall - other detections / 10) at
+    # score_threshold 0.5 over alpha 0.1 / 0.2 / 0.3 / 0.5 / off: 0.753 / 0.763 / 0.774 / 0.768 / 0.616.
+    stationary_memory_alpha: float = 0.3
     vote_radius_m: float = 0.2  # learned: votes gathered within this radius (0.3: AP@0.5 0.81)
     learned_nms_radius_m: float = 0.3  # learned: NMS radius (0.5 m merges neighbours in dense crowds)
     learned_support_votes: float = 3.0  # learned: score *= 1 - exp(-votes / this) (0 = mean probability)
@@ -340,7 +345,7 @@ _POSITIVE = {
     "background.cell_m", "background.min_observed",
 }
 _NON_NEGATIVE = {"smoothing.impute_period_s", "smoothing.hypotheses", "tracking.confirm_motion_m", "background.radius_m",
-                 "background.confirm_motion_m", "background.no_return_free_m",
+                 "background.confirm_motion_m", "background.no_return_free_m", "detection.stationary_memory_alpha",
                  "sensing.clutter_per_100m2", "sensing.clutter_clearance_m", "sensing.range_noise_per_m",
                  "sensing.grazing_dropout_deg", "sensing.range_resolution_m"}
 _UNIT_INTERVAL = {"background.static_ratio", "data.train_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence",

@@ -172,9 +172,10 @@ REAL_BAG = "data/real-scans/leg_tracker/positive_3_extracted.bag"
     (["--bag", REAL_BAG, "--data", HERMES], "either --bag"),
     ([], "either --bag"),
     (["--data", HERMES], "--robot-id"),
+    (["--data", HERMES, "--robot-id", "1", "--annotations", REAL_BAG], "--annotations"),
     (["--bag", REAL_BAG, "--scan-topic", "/training_scan", "--detector", "oracle"], "oracle"),
     (["--bag", REAL_BAG, "--scan-topic", "/training_scan", "--ties", "nope.npz"], "nope.npz"),
-], ids=["missing", "no-topic", "wrong-type", "no-odom", "no-tf", "both", "neither", "no-robot", "oracle", "no-model"])
+], ids=["missing", "no-topic", "wrong-type", "no-odom", "no-tf", "both", "neither", "no-robot", "data-annotations", "oracle", "no-model"])
 def test_smooth_bag_user_mistakes_are_one_line(args, needle, tmp_path, repo_root):
     out = tmp_path / "o"
     r = run_cli("-q", "smooth", *args, "--out", str(out), cwd=repo_root)

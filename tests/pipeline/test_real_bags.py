@@ -1,0 +1,59 @@
+"""smooth --bag on the real leg_tracker recordings: furniture is rejected, the walking person is
+tracked (the README's real-scan claims, on the validation bags), and the annotation only scores."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from socialfg import api
+from socialfg.config import load_config
+from socialfg.evaluation.real_scans import FULL_BAG_TOPIC, VALIDATION_BAGS
+
+BAGS = Path(__file__).resolve().parents[2] / "data" / "real-scans" / "leg_tracker"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return api.load_model(None)
+
+
+def _smooth(model, name, out, **kw):
+    return api.smooth_bag(BAGS / f"{name}.bag", scan_topic=FULL_BAG_TOPIC[name], model=model, cfg=load_config(),
+                          out=out, animation="none", annotations=BAGS / f"{name}_extracted.bag", **kw)
+
+
+@pytest.mark.parametrize("name", VALIDATION_BAGS)
+def test_validation_bag_tracks_the_person_and_not_the_furniture(model, name, tmp_path):
+    s = _smooth(model, name, tmp_path)
+    r = s["real_scans"]
+    assert r["scans_scored"] >= 250
+    # README table (results/real_scans): detector after background rejection, then the trackers
+    assert r["detector"]["recall"] >= 0.9 and r["detector"]["other_per_scan"] <= 0.2, r["detector"]
+    assert r["vanilla"]["other_per_scan"] <= 0.2, r["vanilla"]
+    assert r["fg_offline"]["recall"] >= 0.95 and r["fg_offline"]["other_per_scan"] <= 0.35, r["fg_offline"]
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["real_scans"] == r
+
+
+def test_background_rejection_is_what_removes_the_furniture(model, tmp_path):
+    on = _smooth(model, "positive_4", tmp_path / "on")["real_scans"]
+    off = _smooth(model, "positive_4", tmp_path / "off", background=False)["real_scans"]
+    assert off["vanilla"]["other_per_scan"] > 5 * max(on["vanilla"]["other_per_scan"], 0.05)
+
+
+def test_annotations_only_score(model, tmp_path):
+    """The annotation never reaches the robot side: the tracks are the same with or without it."""
+    cfg = load_config()
+    a = api.smooth_bag(BAGS / "positive_7.bag", scan_topic="/rear_scan", model=model, cfg=cfg, out=tmp_path / "a",
+                       animation="none", max_scans=120)
+    b = api.smooth_bag(BAGS / "positive_7.bag", scan_topic="/rear_scan", model=model, cfg=cfg, out=tmp_path / "b",
+                       animation="none", max_scans=120, annotations=BAGS / "positive_7_extracted.bag")
+    assert "real_scans" not in a and "real_scans" in b
+    ta, tb = (pq.read_table(p / "tracks.parquet").to_pydict() for p in (tmp_path / "a", tmp_path / "b"))
+    assert len(ta["track_id"]) > 50
+    for k in ta:
+        np.testing.assert_array_equal(np.asarray(ta[k]), np.asarray(tb[k]), err_msg=k)
