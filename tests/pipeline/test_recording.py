@@ -13,6 +13,7 @@ import pytest
 from socialfg import api
 from socialfg.config import load_config, merge_config
 from socialfg.data import eligible_agents, load_scene, temporal_split
+from socialfg.detection.learned import DEFAULT_CHECKPOINT
 from socialfg.learning import learn_model
 
 REPO = Path(__file__).resolve().parents[2]
@@ -53,8 +54,10 @@ def test_export_bag_round_trip_gives_the_same_tracks(setting, tmp_path):
     assert {f"robot_{robot}.bag", f"robot_{robot}_ros2", f"robot_{robot}_truth.csv"} <= names
     ref = _tracks(tmp_path / "direct")
     for bag in (f"robot_{robot}.bag", f"robot_{robot}_ros2"):
-        # the same settings as --data: no background map (smooth --bag's default is on)
-        s = api.smooth_bag(tmp_path / "bags" / bag, scan_topic="/scan", odom_topic="/odom", model=model, cfg=cfg,
+        # the same settings as --data: no background map and the simulated-scan detector (a bag's defaults
+        # are the real world's: background rejection and the real-scan checkpoint)
+        same = dataclasses.replace(cfg, detection=dataclasses.replace(cfg.detection, checkpoint=str(DEFAULT_CHECKPOINT)))
+        s = api.smooth_bag(tmp_path / "bags" / bag, scan_topic="/scan", odom_topic="/odom", model=model, cfg=same,
                            out=tmp_path / bag, animation="none", background=False)
         assert s["scans"] == N_SCANS and s["pose_source"] == "odom"
         _same_tracks(ref, _tracks(tmp_path / bag))
