@@ -280,14 +280,15 @@ __all__ = ["evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", 
 
 def train_detector_checkpoint(data: list[str | Path], *, cfg: Config, out: str | Path, real: str | Path | None = None,
                               init: str | Path | None = None, real_weight: float = 3.0,
-                              real_person_weight: float = 10.0, command: str = "",
+                              real_person_weight: float = 10.0, command: str = "", temporal: bool = False,
                               progress: Progress = _no_progress) -> dict[str, Any]:
     """``socialfg train-detector``: train the learned detector and write its checkpoint.
 
     Simulated scans of the training split of each ``data`` file; with ``real`` (a folder of
     ``leg_tracker`` annotated bags) the points of its *training* bags
     (:data:`socialfg.evaluation.real_scans.TRAIN_BAGS`) join them; ``init`` starts from a checkpoint
-    (fine-tuning). The checkpoint's ``metrics`` record the data, the real bags, the split, the seed,
+    (fine-tuning); ``temporal`` trains a two-channel network over each scan and the previous one.
+    The checkpoint's ``metrics`` record the data, the real bags, the split, the seed,
     the config hash and ``command``.
 
     Returns:
@@ -308,9 +309,15 @@ def train_detector_checkpoint(data: list[str | Path], *, cfg: Config, out: str |
         if missing:
             raise InputError(f"--real {real}: no {', '.join(m + '_extracted.bag' for m in missing)} there")
         anns = [read_annotated_bag(bags[b]) for b in TRAIN_BAGS]
+        if temporal or (init is not None and int(load_checkpoint(init)["config"].get("in_channels", 1)) == 2):
+            from socialfg.evaluation.real_scans import FULL_BAG_TOPIC, with_previous_scans
+            from socialfg.io.bags import read_bag
+
+            anns = [with_previous_scans(a, read_bag(Path(real) / f"{a.name}.bag", scan_topic=FULL_BAG_TOPIC[a.name]).scans)
+                    for a in anns]
     payload, history = train_detector(scenes, cfg=cfg, rng=np.random.default_rng(cfg.seed), progress=progress,
                                       real=anns, real_weight=real_weight, real_person_weight=real_person_weight,
-                                      init=load_checkpoint(init) if init is not None else None)
+                                      init=load_checkpoint(init) if init is not None else None, temporal=temporal)
     payload["metrics"].update(data=", ".join(str(p) for p in data), split=f"training split, first "
                               f"{cfg.data.train_fraction:.0%} of each recording",
                               init=str(init) if init is not None else "", command=command,

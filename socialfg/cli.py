@@ -183,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--real-weight", type=float, default=3.0, help="loss weight of a real point")
     p.add_argument("--real-person-weight", type=float, default=10.0, help="... times this for a real person point")
     p.add_argument("--init", type=Path, default=None, help="checkpoint to start from (fine-tuning)")
+    p.add_argument("--temporal", action="store_true",
+                   help="two-channel network: each scan and the previous one aligned by the poses (still "
+                        "objects look the same in both, walking legs do not)")
     p.add_argument("--config", type=Path, default=None, help="TOML config file")
     p.add_argument("--seed", type=int, default=None, help="root random seed")
 
@@ -428,6 +431,7 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
     last = api.train_detector_checkpoint(
         [Path(p.strip()) for p in args.data.split(",") if p.strip()], cfg=cfg, out=args.out, real=args.real,
         init=args.init, real_weight=args.real_weight, real_person_weight=args.real_person_weight,
+        temporal=args.temporal,
         command="socialfg " + shlex.join(sys.argv[1:]), progress=_progress_factory(args.quiet))
     print(f"wrote {args.out}; last epoch: " + ", ".join(f"{k} {v:.4g}" for k, v in last.items()
                                                          if isinstance(v, float)))

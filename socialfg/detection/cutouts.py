@@ -31,7 +31,7 @@ def cutout_half_angle(ranges: NDArray, *, window_m: float) -> NDArray:
 
 
 def make_cutouts(angles: NDArray, ranges: NDArray, *, window_m: float, n_points: int,
-                 depth_m: float) -> tuple[NDArray, NDArray]:
+                 depth_m: float, sample_ranges: NDArray | None = None) -> tuple[NDArray, NDArray]:
     r"""One normalised cutout per point with a return.
 
     For the point of ray i at range :math:`r_i` the window spans the angles
@@ -53,6 +53,9 @@ def make_cutouts(angles: NDArray, ranges: NDArray, *, window_m: float, n_points:
         window_m: window width, metres (paper DR-SPAAM: ~1 m; config ``cutout_window_m``).
         n_points: samples per cutout (config ``cutout_points``).
         depth_m: clipping depth, metres (config ``cutout_depth_m``).
+        sample_ranges: (R,) ranges to sample the window from instead of ``ranges`` (the centre
+            point and window stay those of ``ranges``): the previous scan aligned to these rays, for
+            the temporal channel (:func:`temporal_cutouts`).
     Returns:
         idx: (N,) int64, the rays with a finite return, ascending.
         cut: (N, n_points) float32 in [-1, 1].
@@ -76,11 +79,73 @@ def make_cutouts(angles: NDArray, ranges: NDArray, *, window_m: float, n_points:
     else:
         outside = (j < 0) | (j >= n_rays)
         j = np.clip(j, 0, n_rays - 1)
-    sampled = ranges[j]
+    sampled = (ranges if sample_ranges is None else np.asarray(sample_ranges, dtype=np.float64).reshape(-1))[j]
     far = ~np.isfinite(sampled) | outside
     diff = np.where(far, depth_m, sampled - r[:, None])
     cut = np.clip(diff, -depth_m, depth_m) / depth_m
     return idx, cut.astype(np.float32)
+
+
+def aligned_ranges(prev_pose: NDArray, prev_angles: NDArray, prev_ranges: NDArray, pose: NDArray,
+                   angles: NDArray) -> NDArray:
+    """The previous scan's returns as the current rays would have seen them: each previous return
+    is put in the world with its pose, then in the current laser frame, and binned to the nearest
+    current ray; a ray keeps its nearest return (what occludes), ``inf`` where none fell.
+
+    Choice: a point re-projection, not a ray cast of the previous scan's surfaces: a return seen
+    before but hidden now still lands in its ray (nearest wins). With a still scanner it is the
+    previous scan itself (up to binning).
+
+    Args:
+        prev_pose, pose: (3,) laser poses in the world (x, y m; theta rad).
+        prev_angles, prev_ranges: the previous scan (``inf`` = no return).
+        angles: (R,) evenly spaced current ray angles.
+    Returns:
+        (R,) float64 ranges, metres.
+    """
+    angles = np.asarray(angles, dtype=np.float64)
+    out = np.full(len(angles), np.inf)
+    pr = np.asarray(prev_ranges, dtype=np.float64)
+    ok = np.isfinite(pr)
+    if not ok.any() or len(angles) == 0:
+        return out
+    a = np.asarray(prev_angles, dtype=np.float64)[ok] + prev_pose[2]
+    wx, wy = prev_pose[0] + pr[ok] * np.cos(a), prev_pose[1] + pr[ok] * np.sin(a)
+    dx, dy = wx - pose[0], wy - pose[1]
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    r = np.hypot(lx, ly)
+    a0, step, full = _layout(angles)
+    rel = np.mod(np.arctan2(ly, lx) - a0, 2.0 * np.pi)  # [0, 2 pi) from the first ray
+    j = np.rint(rel / step).astype(np.int64)
+    if full:
+        j = np.mod(j, len(angles))
+        keep = np.ones(len(j), dtype=bool)
+    else:
+        keep = j < len(angles)
+        # a point just before the first ray wraps to ~2 pi: round it back to ray 0 if within half a step
+        back = (rel > 2.0 * np.pi - 0.5 * step)
+        j = np.where(back, 0, j)
+        keep |= back
+    j, r = j[keep], r[keep]
+    np.minimum.at(out, j, r)
+    return out
+
+
+def temporal_cutouts(angles: NDArray, ranges: NDArray, prev_aligned: NDArray, *, window_m: float,
+                     n_points: int, depth_m: float) -> tuple[NDArray, NDArray]:
+    """Two-channel cutouts: the current scan's and, over the same window around each current point,
+    the previous scan's (aligned, :func:`aligned_ranges`). A still object looks the same in both; a
+    walking leg does not: the temporal evidence DR-SPAAM gets from its memory, given to the network
+    directly.
+
+    Returns:
+        idx: (N,) int64 rays with a return; cut: (N, 2, n_points) float32 in [-1, 1].
+    """
+    idx, now = make_cutouts(angles, ranges, window_m=window_m, n_points=n_points, depth_m=depth_m)
+    _, before = make_cutouts(angles, ranges, window_m=window_m, n_points=n_points, depth_m=depth_m,
+                             sample_ranges=prev_aligned)
+    return idx, np.stack([now, before], axis=1)
 
 
 def point_xy(angles: NDArray, ranges: NDArray, idx: NDArray) -> NDArray:

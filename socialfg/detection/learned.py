@@ -28,7 +28,7 @@ from torch import nn
 
 from socialfg.config import DetectionConfig
 from socialfg.detection.base import nms
-from socialfg.detection.cutouts import from_polar_frame, make_cutouts, point_xy
+from socialfg.detection.cutouts import aligned_ranges, from_polar_frame, make_cutouts, point_xy, temporal_cutouts
 from socialfg.detection.validate import check_scan
 from socialfg.errors import InputError
 from socialfg.types import Detections, Scan
@@ -59,16 +59,18 @@ class DrSpaamNet(nn.Module):
         n_points: cutout length (``cutout_points``).
         channels: output channels of each block.
         convs_per_block: 3-tap convolutions per block.
+        in_channels: 1 (the scan's cutouts) or 2 (plus the previous scan's, :func:`temporal_cutouts`).
     """
 
     def __init__(self, n_points: int, *, channels: tuple[int, ...] = DEFAULT_CHANNELS,
-                 convs_per_block: int = 1) -> None:
+                 convs_per_block: int = 1, in_channels: int = 1) -> None:
         super().__init__()
         self.n_points = int(n_points)
         self.channels = tuple(int(c) for c in channels)
         self.convs_per_block = int(convs_per_block)
+        self.in_channels = int(in_channels)
         layers: list[nn.Module] = []
-        c_in = 1
+        c_in = self.in_channels
         for c_out in self.channels:
             for _ in range(self.convs_per_block):
                 layers += [nn.Conv1d(c_in, c_out, kernel_size=3, padding=1, bias=False),
@@ -92,8 +94,8 @@ class DrSpaamNet(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def features(self, cut: torch.Tensor) -> torch.Tensor:
-        """(N, n_points) float32 cutouts -> (N, C) pooled features."""
-        return self.backbone(cut.unsqueeze(1)).mean(dim=2)
+        """(N, n_points) or (N, in_channels, n_points) float32 cutouts -> (N, C) pooled features."""
+        return self.backbone(cut.unsqueeze(1) if cut.dim() == 2 else cut).mean(dim=2)
 
     def heads(self, feat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(N, C) features -> person logit (N,) and offset (N, 2) metres (along, across the ray)."""
@@ -214,7 +216,7 @@ def build_network(payload: dict[str, Any], *, path: str | Path) -> DrSpaamNet:
     cc = payload["config"]
     try:
         net = DrSpaamNet(int(cc["cutout_points"]), channels=tuple(int(c) for c in cc["channels"]),
-                         convs_per_block=int(cc.get("convs_per_block", 1)))
+                         convs_per_block=int(cc.get("convs_per_block", 1)), in_channels=int(cc.get("in_channels", 1)))
         net.load_state_dict(payload["state_dict"], strict=True)
     except (RuntimeError, TypeError, ValueError, KeyError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -253,11 +255,28 @@ class LearnedDetector:
         self.metrics = dict(payload["metrics"])
         self.memory_k = int(cc.get("memory_k", DEFAULT_MEMORY_K))
         self.sigma_m = float(self.metrics.get("pos_sigma_m", 0.1))
+        self.temporal = self.net.in_channels == 2
         self._prev: tuple[torch.Tensor, NDArray] | None = None
+        self._prev_scan: Scan | None = None
 
     def reset(self) -> None:
-        """Forget the memory (a new sequence starts)."""
+        """Forget the memory and the previous scan (a new sequence starts)."""
         self._prev = None
+        self._prev_scan = None
+
+    def _cutouts(self, scan: Scan) -> tuple[NDArray, NDArray]:
+        """One-channel cutouts, or with a temporal checkpoint two channels (the previous scan aligned
+        to this one's rays; Choice: the first scan of a sequence is its own previous scan, so
+        everything looks still there, as it would to a person who just opened their eyes)."""
+        c = self.cfg
+        if not self.temporal:
+            return make_cutouts(scan.angles, scan.ranges, window_m=c.cutout_window_m,
+                                n_points=c.cutout_points, depth_m=c.cutout_depth_m)
+        prev = self._prev_scan or scan
+        self._prev_scan = scan
+        before = aligned_ranges(prev.pose, prev.angles, prev.ranges, scan.pose, scan.angles)
+        return temporal_cutouts(scan.angles, scan.ranges, before, window_m=c.cutout_window_m,
+                                n_points=c.cutout_points, depth_m=c.cutout_depth_m)
 
     def point_predictions(self, scan: Scan) -> tuple[NDArray, NDArray, NDArray]:
         """Per-point outputs for the points with a return.
@@ -268,8 +287,7 @@ class LearnedDetector:
         """
         check_scan(scan)
         c = self.cfg
-        idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=c.cutout_window_m,
-                                n_points=c.cutout_points, depth_m=c.cutout_depth_m)
+        idx, cut = self._cutouts(scan)
         if len(idx) == 0:
             if c.use_memory:
                 self._prev = None

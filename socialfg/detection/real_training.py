@@ -22,26 +22,37 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import DetectionConfig
-from socialfg.detection.cutouts import make_cutouts, point_xy, to_polar_frame
+from socialfg.detection.cutouts import aligned_ranges, make_cutouts, point_xy, temporal_cutouts, to_polar_frame
 
 LEG_POINT_RADIUS_M = 0.15  # an annotated leg centre is the mean of its cluster; a leg is ~0.12 m wide
 IGNORE_NEAR_PERSON_M = 0.6  # returns this close to the person are neither person nor background
 
 
-def real_scan_points(ann, cfg: DetectionConfig) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+def real_scan_points(ann, cfg: DetectionConfig, *, temporal: bool = False) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Cutouts and labels of every return of the annotated scans of one bag.
 
     Args:
         ann: :class:`socialfg.evaluation.real_scans.AnnotatedScans` of a *training* bag.
         cfg: detection config (cutout settings).
+        temporal: two-channel cutouts with each scan's previous scan (``ann.previous``, see
+            :func:`socialfg.evaluation.real_scans.with_previous_scans`).
     Returns:
-        cut (N, cutout_points) float32; label (N,) bool; offset (N, 2) float32 m;
+        cut (N, cutout_points) float32 (temporal: (N, 2, cutout_points)); label (N,) bool; offset (N, 2) float32 m;
         scan_index (N,) int64 (which annotated scan each point is from). Ignored points are left out.
     """
     cuts, labels, offsets, scan_idx = [], [], [], []
+    if temporal and ann.previous is None:
+        raise ValueError(f"real_scan_points: {ann.name} has no previous scans (with_previous_scans)")
     for k, (scan, legs, person) in enumerate(zip(ann.scans, ann.legs, ann.person)):
-        idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=cfg.cutout_window_m,
-                                n_points=cfg.cutout_points, depth_m=cfg.cutout_depth_m)
+        if temporal:
+            prev = ann.previous[k]
+            idx, cut = temporal_cutouts(scan.angles, scan.ranges,
+                                        aligned_ranges(prev.pose, prev.angles, prev.ranges, scan.pose, scan.angles),
+                                        window_m=cfg.cutout_window_m, n_points=cfg.cutout_points,
+                                        depth_m=cfg.cutout_depth_m)
+        else:
+            idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=cfg.cutout_window_m,
+                                    n_points=cfg.cutout_points, depth_m=cfg.cutout_depth_m)
         if len(idx) == 0:
             continue
         xy = point_xy(scan.angles, scan.ranges, idx)  # laser frame (the scanner stood still)
@@ -57,8 +68,8 @@ def real_scan_points(ann, cfg: DetectionConfig) -> tuple[NDArray, NDArray, NDArr
         offsets.append(off[keep])
         scan_idx.append(np.full(int(keep.sum()), k, dtype=np.int64))
     if not cuts:
-        n = cfg.cutout_points
-        return np.zeros((0, n), np.float32), np.zeros(0, bool), np.zeros((0, 2), np.float32), np.zeros(0, np.int64)
+        n = (2, cfg.cutout_points) if temporal else (cfg.cutout_points,)
+        return np.zeros((0, *n), np.float32), np.zeros(0, bool), np.zeros((0, 2), np.float32), np.zeros(0, np.int64)
     return np.concatenate(cuts), np.concatenate(labels), np.concatenate(offsets), np.concatenate(scan_idx)
 
 
@@ -68,17 +79,18 @@ def mirrored(cut: NDArray, offset: NDArray) -> tuple[NDArray, NDArray]:
     Choice: the only augmentation of the real points. Legs, chairs and walls look the same
     mirrored, and two recordings of a room give a few hundred scans of a few dozen objects: the
     mirror doubles the views the network sees of each, so it learns less of one room's layout."""
-    return cut[:, ::-1].copy(), offset * np.array([1.0, -1.0], dtype=offset.dtype)
+    return cut[..., ::-1].copy(), offset * np.array([1.0, -1.0], dtype=offset.dtype)
 
 
-def real_training_data(anns: Sequence, cfg: DetectionConfig, *, mirror: bool = True) -> tuple[NDArray, NDArray, NDArray, dict]:
+def real_training_data(anns: Sequence, cfg: DetectionConfig, *, mirror: bool = True,
+                       temporal: bool = False) -> tuple[NDArray, NDArray, NDArray, dict]:
     """:func:`real_scan_points` of several training bags, concatenated (with ``mirror``, each point
     also mirrored, :func:`mirrored`); ``meta`` has per point the bag (``bag``) and a global scan
     index (``scan_index``), and the bags' names."""
     cuts, labels, offsets, bag, scans = [], [], [], [], []
     base = 0
     for b, ann in enumerate(anns):
-        c, lab, off, si = real_scan_points(ann, cfg)
+        c, lab, off, si = real_scan_points(ann, cfg, temporal=temporal)
         if mirror:
             mc, mo = mirrored(c, off)
             c, lab, off, si = np.concatenate([c, mc]), np.concatenate([lab, lab]), np.concatenate([off, mo]), np.concatenate([si, si])

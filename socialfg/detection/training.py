@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import Config
 from socialfg.data import eligible_agents, temporal_split
-from socialfg.detection.cutouts import make_cutouts, point_xy, to_polar_frame
+from socialfg.detection.cutouts import aligned_ranges, make_cutouts, point_xy, temporal_cutouts, to_polar_frame
 from socialfg.errors import InputError
 from socialfg.sensing import scan_frames
 from socialfg.types import Scene
@@ -77,7 +77,7 @@ def scan_labels(scan, gt_id: NDArray, gt_pos: NDArray, idx: NDArray, *,
 
 def generate_training_data(
     scenes: Sequence[Scene], *, cfg: Config, n_scans: int, rng: np.random.Generator,
-    progress: Progress | None = None,
+    progress: Progress | None = None, temporal: bool = False,
 ) -> tuple[NDArray, NDArray, NDArray, dict[str, Any]]:
     """Cutouts, labels and offsets from simulated scans of the training splits.
 
@@ -94,8 +94,10 @@ def generate_training_data(
         n_scans: total number of scans.
         rng: randomness (robot choice, frame phase, sensor noise).
         progress: optional ``progress(stage, total) -> advance(n)``.
+        temporal: two-channel cutouts (:func:`~socialfg.detection.cutouts.temporal_cutouts`): each
+            scan with the one of its path's previous frame, aligned by the robot's poses.
     Returns:
-        cut: (N, cutout_points) float32; label: (N,) bool; offset: (N, 2) float32 metres;
+        cut: (N, cutout_points) float32 (temporal: (N, 2, cutout_points)); label: (N,) bool; offset: (N, 2) float32 metres;
         meta: ``scan_index`` (N,) int64 (scan of each point), ``scene`` (S,) scene index of each
         scan, ``scene_names``, ``n_ignored``.
     Raises:
@@ -130,10 +132,27 @@ def generate_training_data(
             wanted = frames[start::stride][: n_s - got]
             if len(wanted) == 0:
                 continue
-            for sf in scan_frames(train, scene.obstacles, int(rid), cfg=sim_cfg.sensing, rng=r_rng, frames=wanted):
+            request, prev_of = wanted, {}
+            if temporal:  # each wanted scan with the scan of the path's frame before it
+                before = frames[np.maximum(np.searchsorted(frames, wanted) - 1, 0)]
+                prev_of = dict(zip(wanted.tolist(), before.tolist()))
+                request = np.unique(np.concatenate([wanted, before]))
+            sims = {}
+            for sf in scan_frames(train, scene.obstacles, int(rid), cfg=sim_cfg.sensing, rng=r_rng, frames=request):
+                sims[sf.frame] = sf
+                if temporal and sf.frame not in prev_of:
+                    continue
                 scan, gt_id, gt_pos = sf.scan, sf.gt_id, sf.gt_pos
-                idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=det.cutout_window_m,
-                                        n_points=det.cutout_points, depth_m=det.cutout_depth_m)
+                if temporal:
+                    prev = sims[prev_of[sf.frame]].scan
+                    idx, cut = temporal_cutouts(scan.angles, scan.ranges,
+                                                aligned_ranges(prev.pose, prev.angles, prev.ranges, scan.pose,
+                                                               scan.angles),
+                                                window_m=det.cutout_window_m, n_points=det.cutout_points,
+                                                depth_m=det.cutout_depth_m)
+                else:
+                    idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=det.cutout_window_m,
+                                            n_points=det.cutout_points, depth_m=det.cutout_depth_m)
                 lab, ign, off = scan_labels(scan, gt_id, gt_pos, idx,
                                             min_visible_rays=det.min_visible_rays)
                 keep = ~ign
@@ -145,12 +164,12 @@ def generate_training_data(
                 scan_scene.append(s_i)
                 got += 1
                 advance(1)
-    n_pts = cfg.detection.cutout_points
+    n_pts = (2, cfg.detection.cutout_points) if temporal else (cfg.detection.cutout_points,)
     meta = dict(scan_index=np.concatenate(scan_index) if scan_index else np.zeros(0, dtype=np.int64),
                 scene=np.asarray(scan_scene, dtype=np.int64), scene_names=[s.name for s in scenes],
                 n_ignored=n_ignored)
     if not cuts:
-        return np.zeros((0, n_pts), np.float32), np.zeros(0, bool), np.zeros((0, 2), np.float32), meta
+        return np.zeros((0, *n_pts), np.float32), np.zeros(0, bool), np.zeros((0, 2), np.float32), meta
     return np.concatenate(cuts), np.concatenate(labels), np.concatenate(offsets), meta
 
 
@@ -195,6 +214,7 @@ def train_detector(
     scenes: Sequence[Scene], *, cfg: Config, rng: np.random.Generator, progress: Progress | None = None,
     channels: tuple[int, ...] | None = None, convs_per_block: int = 1,
     real: Sequence[Any] = (), real_weight: float = 1.0, real_person_weight: float = 1.0, init: dict[str, Any] | None = None,
+    temporal: bool = False,
 ) -> tuple[dict[str, Any], list[dict[str, float]]]:
     """Train :class:`~socialfg.detection.learned.DrSpaamNet` on simulated training-split scans.
 
@@ -219,6 +239,8 @@ def train_detector(
             of their scans held out too; each real point's classification loss weighs ``real_weight``
             (a real person point ``real_weight * real_person_weight``).
         init: a checkpoint payload to start from (fine-tuning; its architecture is kept).
+        temporal: a two-channel network over the scan and the previous one (``in_channels`` 2 in the
+            checkpoint); the real points then need each annotated scan's previous scan.
     Returns:
         payload: the checkpoint (``format``, ``config``, ``state_dict``, ``metrics``) for
         :func:`save_checkpoint`; history: one dict per epoch (train loss and validation metrics).
@@ -230,8 +252,10 @@ def train_detector(
     prog = progress or _no_progress
     det = cfg.detection
     data_rng, split_rng, torch_rng = rng.spawn(3)
+    if init is not None:
+        temporal = int(init["config"].get("in_channels", 1)) == 2
     cut, label, offset, meta = generate_training_data(scenes, cfg=cfg, n_scans=det.train_scans,
-                                                      rng=data_rng, progress=progress)
+                                                      rng=data_rng, progress=progress, temporal=temporal)
     if len(cut) == 0 or not label.any():
         raise InputError("train_detector: the scenes gave no person points to train on")
     n_scans = len(meta["scene"])
@@ -241,7 +265,7 @@ def train_detector(
     if real:
         from socialfg.detection.real_training import real_training_data
 
-        rc, rl, ro, rmeta = real_training_data(real, det)
+        rc, rl, ro, rmeta = real_training_data(real, det, temporal=temporal)
         n_real = int(len(rc))
         cut, label, offset = np.concatenate([cut, rc]), np.concatenate([label, rl]), np.concatenate([offset, ro])
         # real person points are few (a leg is ~10 returns, the room ~600): weighed up on their own
@@ -261,7 +285,8 @@ def train_detector(
         net = build_network(init, path="init")
     else:
         chans = tuple(channels) if channels else DEFAULT_CHANNELS
-        net = DrSpaamNet(det.cutout_points, channels=chans, convs_per_block=convs_per_block)
+        net = DrSpaamNet(det.cutout_points, channels=chans, convs_per_block=convs_per_block,
+                         in_channels=2 if temporal else 1)
         net.init_weights(g)
     x_tr, x_va = torch.from_numpy(cut[~is_val]), torch.from_numpy(cut[is_val])
     y_tr = torch.from_numpy(label[~is_val].astype(np.float32))
@@ -304,7 +329,8 @@ def train_detector(
         "format": CHECKPOINT_FORMAT,
         "config": {"cutout_window_m": float(det.cutout_window_m), "cutout_points": int(det.cutout_points),
                    "cutout_depth_m": float(det.cutout_depth_m), "channels": list(chans),
-                   "convs_per_block": int(convs_per_block), "memory_k": DEFAULT_MEMORY_K},
+                   "convs_per_block": int(convs_per_block), "memory_k": DEFAULT_MEMORY_K,
+                   "in_channels": 2 if temporal else 1},
         "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
         "metrics": metrics,
     }

@@ -13,7 +13,7 @@ never to the robot side.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from socialfg.errors import DataFormatError
 from socialfg.io.bag_read import iter_messages, open_bag, topic_types
 from socialfg.io.bags import read_bag
-from socialfg.types import Detections, Scan
+from socialfg.types import Scan
 
 SCAN_TOPIC = "/training_scan"
 LEGS_TOPIC = "/leg_cluster_positions"
@@ -58,6 +58,7 @@ class AnnotatedScans:
     legs: list[NDArray]
     person: NDArray
     sector_deg: tuple[float, float]
+    previous: list[Scan] | None = None  # each annotated scan's previous scan in the full recording
 
     def __len__(self) -> int:
         return len(self.scans)
@@ -173,15 +174,45 @@ def score_positions(ann: AnnotatedScans, positions: Sequence[NDArray], *,
     return RealScanScore(n, found / n, other / n, in_sector / n)
 
 
-def detection_positions(detector, ann: AnnotatedScans, *, threshold: float) -> list[NDArray]:
-    """Run a detector on every annotated scan (reset first; memory carries across the scans, as the
-    bag gives them) and keep the detections scoring at least ``threshold``."""
+def recording_index(ann: AnnotatedScans, scans: Sequence[Scan]) -> NDArray:
+    """(N,) int64: the index in ``scans`` (the full recording) of each annotated scan, by stamp.
+
+    Raises:
+        DataFormatError: an annotated scan is not in the recording.
+    """
+    stamps = np.round(np.array([s.t for s in scans]) * 1e9).astype(np.int64)
+    where = {int(v): i for i, v in enumerate(stamps)}
+    missing = [int(v) for v in ann.stamp_ns if int(v) not in where]
+    if missing:
+        raise DataFormatError(f"{ann.name}: {len(missing)} annotated scans are not in the recording given")
+    return np.array([where[int(v)] for v in ann.stamp_ns], dtype=np.int64)
+
+
+def with_previous_scans(ann: AnnotatedScans, scans: Sequence[Scan]) -> AnnotatedScans:
+    """``ann`` with ``previous``: each annotated scan's predecessor in the full recording ``scans``
+    (the first scan of the recording is its own)."""
+    idx = recording_index(ann, scans)
+    return replace(ann, previous=[scans[max(0, int(i) - 1)] for i in idx])
+
+
+def detection_positions(detector, ann: AnnotatedScans, *, threshold: float,
+                        recording: Sequence[Scan] | None = None) -> list[NDArray]:
+    """Run a detector (reset first) and keep, per annotated scan, the detections scoring at least
+    ``threshold``. With ``recording`` (the full bag's scans) the detector sees every scan in order and
+    the annotated ones are picked by stamp (what a memory or a temporal detector needs); without,
+    it sees the annotated scans one after the other."""
     detector.reset()
-    out = []
-    for scan in ann.scans:
-        det: Detections = detector.detect(scan)
-        out.append(det.pos[det.score >= threshold])
-    return out
+    if recording is None:
+        dets = [detector.detect(scan) for scan in ann.scans]
+    else:
+        keep = set(recording_index(ann, recording).tolist())
+        by = {}
+        for i, scan in enumerate(recording):
+            d = detector.detect(scan)
+            if i in keep:
+                by[i] = d
+        dets = [by[int(i)] for i in recording_index(ann, recording)]
+    return [d.pos[d.score >= threshold] for d in dets]
 
 
 def real_bag_paths(root: str | Path) -> dict[str, Path]:
@@ -191,4 +222,5 @@ def real_bag_paths(root: str | Path) -> dict[str, Path]:
 
 
 __all__ = ["AnnotatedScans", "RealScanScore", "read_annotated_bag", "score_positions", "detection_positions",
+           "recording_index", "with_previous_scans",
            "real_bag_paths", "recording_name", "TRAIN_BAGS", "VALIDATION_BAGS", "FULL_BAG_TOPIC"]
