@@ -26,13 +26,20 @@ from socialfg.detection import make_detector
 from socialfg.detection.learned import DEFAULT_CHECKPOINT, REAL_CHECKPOINT
 from socialfg.evaluation.io import write_json
 from socialfg.evaluation.real_scans import (FULL_BAG_TOPIC, TRAIN_BAGS, detection_positions, read_annotated_bag,
-                                            real_bag_paths, score_positions)
+                                            real_bag_paths, recording_index, score_positions)
+from socialfg.io.bags import read_bag
 
 REPO = Path(__file__).resolve().parents[1]
 BAGS = REPO / "data" / "real-scans" / "leg_tracker"
 
 
-def detector_rows(cfg, anns) -> list[dict]:
+def recordings(anns) -> dict:
+    """The full recording of each annotated bag (every detector sees every scan in order, as in
+    ``smooth --bag``; the annotated scans are picked by stamp)."""
+    return {n: read_bag(BAGS / f"{n}.bag", scan_topic=FULL_BAG_TOPIC[n]).scans for n in anns}
+
+
+def detector_rows(cfg, anns, recs) -> list[dict]:
     rows = []
     for label, over in (("geometric", {"detector": "geometric"}),
                         ("learned, simulated scans", {"detector": "learned", "checkpoint": str(DEFAULT_CHECKPOINT)}),
@@ -42,7 +49,8 @@ def detector_rows(cfg, anns) -> list[dict]:
                                                            "memory_alpha": cfg.detection.stationary_memory_alpha})):
         det = make_detector(dataclasses.replace(cfg.detection, **over))
         for name, ann in anns.items():
-            s = score_positions(ann, detection_positions(det, ann, threshold=cfg.detection.score_threshold))
+            s = score_positions(ann, detection_positions(det, ann, threshold=cfg.detection.score_threshold,
+                                                         recording=recs[name]))
             rows.append({"bag": name, "part": "training" if name in TRAIN_BAGS else "validation",
                          "detector": label, **s.as_dict()})
     return rows
@@ -51,16 +59,28 @@ def detector_rows(cfg, anns) -> list[dict]:
 THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 
-def threshold_rows(cfg, anns) -> list[dict]:
+def detection_scores_at(det, ann, recording) -> list:
+    """The scores of the detections :func:`detection_positions` keeps at threshold 0, per annotated scan."""
+    det.reset()
+    idx = set(recording_index(ann, recording).tolist())
+    by = {}
+    for i, scan in enumerate(recording):
+        d = det.detect(scan)
+        if i in idx:
+            by[i] = d.score
+    return [by[int(i)] for i in recording_index(ann, recording)]
+
+
+def threshold_rows(cfg, anns, recs) -> list[dict]:
     """Recall / other detections per scan of the real-scan detector with memory at each threshold."""
     det = make_detector(dataclasses.replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT), use_memory=True,
                                             memory_alpha=cfg.detection.stationary_memory_alpha))
     rows = []
     for name, ann in anns.items():
-        det.reset()
-        dets = [det.detect(s) for s in ann.scans]
+        dets = detection_positions(det, ann, threshold=0.0, recording=recs[name])
+        scores = detection_scores_at(det, ann, recs[name])
         for th in THRESHOLDS:
-            s = score_positions(ann, [d.pos[d.score >= th] for d in dets])
+            s = score_positions(ann, [p[sc >= th] for p, sc in zip(dets, scores)])
             rows.append({"bag": name, "part": "training" if name in TRAIN_BAGS else "validation", "threshold": th,
                          **s.as_dict()})
     return rows
@@ -114,7 +134,6 @@ def figure(cfg, ann, smooth_dir: Path, out: Path, *, name: str = "positive_4") -
     import pyarrow.parquet as pq
 
     from socialfg.detection.background import StaticReturnMap, reject_background
-    from socialfg.io.bags import read_bag
 
     rec = read_bag(BAGS / f"{name}.bag", scan_topic=FULL_BAG_TOPIC[name])
     det = make_detector(dataclasses.replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT), use_memory=True,
@@ -168,8 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     cfg = load_config()
     anns = {n: read_annotated_bag(p) for n, p in real_bag_paths(BAGS).items()}
-    det_rows = detector_rows(cfg, anns)
-    th_rows = threshold_rows(cfg, anns)
+    recs = recordings(anns)
+    det_rows = detector_rows(cfg, anns, recs)
+    th_rows = threshold_rows(cfg, anns, recs)
     sm_rows = smoothing_rows(cfg, anns, args.out / "smooth")
     # positive_5 has no annotation: it must only run through
     s5 = api.smooth_bag(BAGS / "positive_5.bag", scan_topic=FULL_BAG_TOPIC["positive_5"], model=api.load_model(None),
