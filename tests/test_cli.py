@@ -192,3 +192,25 @@ def test_smooth_bag_corrupted_file_is_one_line(tmp_path, repo_root):
     r = run_cli("-q", "smooth", "--bag", str(bad), "--scan-topic", "/training_scan", "--out", str(tmp_path / "o"),
                 cwd=repo_root)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1 and "cut.bag" in r.stderr, r.stderr
+
+
+def test_train_detector_with_real_bags_records_its_provenance(tmp_path, repo_root):
+    """A tiny fine-tune from the shipped checkpoint with the real training bags: the checkpoint
+    names its data, real bags, split, seed and the command that made it."""
+    import torch
+
+    out = tmp_path / "det.pt"
+    r = run_cli("-q", "train-detector", "--data", HERMES, "--real", "data/real-scans/leg_tracker", "--init",
+                "socialfg/detection/checkpoints/drspaam_small.pt", "--scans", "20", "--epochs", "1", "--out", str(out),
+                cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    m = torch.load(out, weights_only=True)["metrics"]
+    assert m["real_bags"] == "positive_3, positive_6" and m["real_points"] > 100_000
+    assert "train-detector" in m["command"] and "--real" in m["command"] and m["seed"] == 0
+    assert m["init"].endswith("drspaam_small.pt") and "training split" in m["split"] and m["config_hash"]
+
+
+def test_train_detector_real_folder_without_training_bags_is_one_line(tmp_path, repo_root):
+    r = run_cli("-q", "train-detector", "--data", HERMES, "--real", str(tmp_path), "--scans", "5", "--epochs", "1",
+                "--out", str(tmp_path / "d.pt"), cwd=repo_root)
+    assert r.returncode == 2 and "positive_3_extracted.bag" in r.stderr and "Traceback" not in r.stderr, r.stderr
