@@ -48,3 +48,22 @@ def test_overrides_and_dict_roundtrip():
     assert c.seed == 7 and c.imputation.hypotheses == 3
     d = to_dict(c)
     assert d["imputation"]["hypotheses"] == 3 and isinstance(d["evaluation"]["methods"], list)
+
+
+def test_default_toml_lists_every_key_at_its_default():
+    """configs/default.toml is the reference of every key: none missing, none drifting from the code."""
+    import dataclasses
+    import tomllib
+    from pathlib import Path
+
+    from socialfg.config import Config
+
+    path = Path(__file__).resolve().parents[1] / "configs" / "default.toml"
+    toml = tomllib.loads(path.read_text())
+    for f in dataclasses.fields(Config):
+        sub = getattr(Config(), f.name)
+        if not dataclasses.is_dataclass(sub):
+            continue
+        for g in dataclasses.fields(sub):
+            assert g.name in toml.get(f.name, {}), f"configs/default.toml lacks {f.name}.{g.name}"
+    assert dataclasses.asdict(load_config(path)) == dataclasses.asdict(Config())
