@@ -181,13 +181,38 @@ def figure(cfg, ann, smooth_dir: Path, out: Path, *, name: str = "positive_4") -
     return out
 
 
+MEMORY_ALPHAS = (0.1, 0.2, 0.3, 0.5, 0.0)  # 0 = memory off
+
+
+def memory_sweep(cfg, anns, recs) -> dict[float, float]:
+    """How ``detection.stationary_memory_alpha`` was chosen: on the *training* bags only, the mean
+    over them of recall - other detections per scan / 10 at the configured score threshold."""
+    out = {}
+    for alpha in MEMORY_ALPHAS:
+        det = make_detector(dataclasses.replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT), use_memory=alpha > 0,
+                                                memory_alpha=alpha if alpha > 0 else cfg.detection.memory_alpha))
+        vals = []
+        for name in TRAIN_BAGS:
+            s = score_positions(anns[name], detection_positions(det, anns[name], threshold=cfg.detection.score_threshold,
+                                                                recording=recs[name]))
+            vals.append(s.recall - s.other_per_scan / 10.0)
+        out[alpha] = float(sum(vals) / len(vals))
+        print(f"memory alpha {alpha or 'off'}: {out[alpha]:.3f}", flush=True)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/real_scans"))
+    ap.add_argument("--sweep-memory", action="store_true",
+                    help="only the training-bag sweep that chose detection.stationary_memory_alpha")
     args = ap.parse_args(argv)
     cfg = load_config()
     anns = {n: read_annotated_bag(p) for n, p in real_bag_paths(BAGS).items()}
     recs = recordings(anns)
+    if args.sweep_memory:
+        memory_sweep(cfg, {n: anns[n] for n in TRAIN_BAGS}, recs)
+        return 0
     det_rows = detector_rows(cfg, anns, recs)
     th_rows = threshold_rows(cfg, anns, recs)
     sm_rows = smoothing_rows(cfg, anns, args.out / "smooth")

@@ -76,8 +76,8 @@ class DetectionConfig:
     memory_alpha: float = 0.5
     # smooth --bag of a stationary scanner (no pose source: the rays of consecutive scans align, as the
     # memory assumes; it has no ego-motion compensation): memory on at this alpha (0 = leave use_memory).
-    # Chosen on the training bags positive_3 / positive_6 by mean(recall - other detections / 10) at
-    # score_threshold 0.5 over alpha 0.1 / 0.2 / 0.3 / 0.5 / off: 0.753 / 0.763 / 0.774 / 0.768 / 0.616.
+    # Chosen on the training bags positive_3 / positive_6 (table_real_scans.py --sweep-memory) by mean(recall - others / 10) at
+    # score_threshold 0.5 over alpha 0.1 / 0.2 / 0.3 / 0.5 / off: 0.742 / 0.760 / 0.773 / 0.769 / 0.740.
     stationary_memory_alpha: float = 0.3
     vote_radius_m: float = 0.2  # learned: votes gathered within this radius (0.3: AP@0.5 0.81)
     learned_nms_radius_m: float = 0.3  # learned: NMS radius (0.5 m merges neighbours in dense crowds)
