@@ -1,0 +1,36 @@
+"""The README's headline claims, at a small size (2 test robots x 8 frames per recording, seed 0):
+a benchmark that fails when one stops holding. The README tables are the full-size runs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from socialfg.config import load_config
+from socialfg.data import load_scene
+from socialfg.evaluation.runner import evaluate
+
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
+pytestmark = pytest.mark.slow
+
+
+def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path) -> dict[str, float]:
+    cfg = load_config(None, {"evaluation.max_frames": 8, "imputation.hypotheses": 3})
+    scene = load_scene(path, cfg=cfg.data)
+    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=2, cache_dir=tmp_path / "cache")
+    return {m: v["mse"] for m, v in res.summary["methods"].items()}
+
+
+def test_dense_hermes_fg_beats_ties_beats_vanilla(tmp_path):
+    mse = _mse(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt", ("vanilla", "ties", "fg"), tmp_path)
+    assert mse["fg"] < mse["ties"] < mse["vanilla"], mse
+
+
+def test_eth_ties_equals_vanilla_the_gate_stays_closed(tmp_path):
+    mse = _mse(RAW / "ETH/seq_eth/obsmat.txt", ("vanilla", "ties"), tmp_path)
+    assert mse["ties"] == pytest.approx(mse["vanilla"], rel=1e-12), mse
+
+
+def test_sparse_hermes_ties_never_worse_than_vanilla(tmp_path):
+    mse = _mse(RAW / "HERMES/Corridor-1D/uo-050-180-180.txt", ("vanilla", "ties"), tmp_path)
+    assert mse["ties"] <= mse["vanilla"] * (1 + 1e-9), mse
