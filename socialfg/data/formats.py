@@ -4,6 +4,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+import numpy as np
+
 from socialfg.config import DataConfig
 from socialfg.data.csv import load_csv
 from socialfg.data.eth import load_eth
@@ -11,7 +13,7 @@ from socialfg.data.hermes import hermes_walls, load_hermes
 from socialfg.data.kinematics import resample
 from socialfg.data.obstacles import load_map_xml
 from socialfg.data.sdd import load_sdd
-from socialfg.data.ucy import load_ucy
+from socialfg.data.ucy import load_homography, load_ucy, read_vsp_obstacles, vsp_obstacles_m
 from socialfg.errors import DataFormatError
 from socialfg.types import Obstacles, Scene
 
@@ -112,7 +114,8 @@ def load_scene(path: str | Path, *, format: str = "auto", homography: str | Path
                cfg: DataConfig | None = None) -> Scene:
     """Load trajectories and obstacles of one recording.
 
-    Obstacles: ``map.xml`` beside ETH/UCY files when present, the two corridor walls for HERMES
+    Obstacles: ``map.xml`` beside ETH/UCY files when present, plus a UCY vsp's own line and
+    (whole-recording) cylinder obstacles (:func:`~socialfg.data.ucy.vsp_obstacles_m`), the two corridor walls for HERMES
     (:func:`~socialfg.data.hermes.hermes_walls`), none for SDD and CSV. ``cfg.resample_hz > 0``
     resamples the table (:func:`~socialfg.data.kinematics.resample`); ``cfg.sdd_labels`` picks the
     SDD classes.
@@ -146,6 +149,11 @@ def load_scene(path: str | Path, *, format: str = "auto", homography: str | Path
         traj = load_csv(p)
     if fmt in ("eth", "ucy") and (p.parent / "map.xml").is_file():
         obstacles = load_map_xml(p.parent / "map.xml")
+    if fmt == "ucy":  # line and cylinder obstacles in the vsp itself (students, university recordings)
+        in_vsp = vsp_obstacles_m(read_vsp_obstacles(p), load_homography(
+            homography if homography is not None else p.with_name("H.txt")))
+        if len(in_vsp.segments):
+            obstacles = Obstacles(np.concatenate([obstacles.segments, in_vsp.segments]))
     if cfg.resample_hz > 0:
         traj = resample(traj, cfg.resample_hz)
     name = scene_name(p, fmt)

@@ -2,13 +2,15 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from socialfg.data._table import finish, parse_float, read_text
 from socialfg.errors import DataFormatError
-from socialfg.types import FloatArray, Trajectories
+from socialfg.types import FloatArray, Obstacles, Trajectories
 
 logger = logging.getLogger(__name__)
 
@@ -66,13 +68,42 @@ def _count(path: Path, line: str | None, line_no: int, what: str) -> int:
     return n
 
 
-def read_vsp(path: str | Path) -> list[tuple[FloatArray, int]]:
-    """Parse the splines of a vsp file.
+@dataclass(frozen=True)
+class VspObstacles:
+    """The optional obstacle sections after the splines of a vsp file (the students and university
+    recordings have them; the Zara ones do not), in pixels as the file holds them.
 
-    Returns:
-        One ``(points (K, 4) [x px, y px, frame, gaze deg], first line number)`` per spline.
-    Raises:
-        DataFormatError: declared counts that do not match the content, short or garbled rows.
+    Attributes:
+        lines: (K, 2, 2) float64 line obstacles, ``[[x1, y1], [x2, y2]]`` pixels; line_type: (K,) int64.
+        cylinders: (M, 3) float64 ``cx, cy, r`` pixels; cylinder_type, cylinder_id: (M,) int64;
+            cylinder_frames: (M, 2) int64 start and end video frame (``0 0``: the whole recording).
+    """
+
+    lines: FloatArray = field(default_factory=lambda: np.zeros((0, 2, 2)))
+    line_type: NDArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cylinders: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    cylinder_type: NDArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cylinder_id: NDArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cylinder_frames: NDArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+
+
+def _fields(p: Path, line: str | None, line_no: int, n: int, what: str) -> list[str]:
+    """The ``n`` fields of a data line (before its ' - comment' or ' (comment)' tail)."""
+    if line is None:
+        raise DataFormatError(f"{p}: line {line_no}: expected {what}, found end of file (truncated)")
+    tok = _head(line).split("(", 1)[0].split()
+    if len(tok) != n:
+        raise DataFormatError(f"{p}: line {line_no}: expected {n} fields ({what}), found {len(tok)}")
+    return tok
+
+
+def _parse_vsp(path: str | Path) -> tuple[list[tuple[FloatArray, int]], VspObstacles]:
+    """Splines and obstacle sections of a vsp file (see :func:`read_vsp`, :func:`read_vsp_obstacles`).
+
+    Layout after the splines, each section optional, in this order: ``K - number of line
+    obstacles`` then K lines ``x1 y1 x2 y2 type``; ``M - number of cylinder obstacles`` then per
+    cylinder three lines ``cx cy (center)``, ``r type id (radius, type, id)``, ``t0 t1 (start and
+    end time)``.
     """
     p = Path(path)
     text = read_text(p, layout="UCY annotation.vsp ('N - the number of splines', then splines)")
@@ -86,6 +117,12 @@ def read_vsp(path: str | Path) -> list[tuple[FloatArray, int]]:
 
     def count(k: int, what: str) -> int:
         return _count(p, lines[k] if k < len(lines) else None, no(k), what)
+
+    def line_at(k: int) -> str | None:
+        return lines[k] if k < len(lines) else None
+
+    def num(tok: str, k: int, what: str) -> float:
+        return parse_float(p, tok, line=no(k), field=what)
 
     n_splines = count(0, "number of splines")
     k = 1
@@ -109,10 +146,94 @@ def read_vsp(path: str | Path) -> list[tuple[FloatArray, int]]:
             pts[j] = [parse_float(p, t, line=no(k), field=f) for t, f in zip(tok, _POINT_FIELDS)]
             k += 1
         splines.append((pts, no(start)))
+    seg, seg_type, cyl, cyl_type, cyl_id, cyl_frames = [], [], [], [], [], []
+    if k < len(lines) and "line obstacles" in lines[k]:
+        n_lines = count(k, "number of line obstacles")
+        k += 1
+        for j in range(n_lines):
+            tok = _fields(p, line_at(k), no(k), 5, f"x1 y1 x2 y2 type of line obstacle {j + 1}/{n_lines}")
+            x1, y1, x2, y2 = (num(t, k, f) for t, f in zip(tok[:4], ("x1", "y1", "x2", "y2")))
+            seg.append([[x1, y1], [x2, y2]])
+            seg_type.append(int(num(tok[4], k, "type")))
+            k += 1
+    if k < len(lines) and "cylinder obstacles" in lines[k]:
+        n_cyl = count(k, "number of cylinder obstacles")
+        k += 1
+        for j in range(n_cyl):
+            what = f"of cylinder obstacle {j + 1}/{n_cyl}"
+            cx, cy = (num(t, k, f) for t, f in zip(_fields(p, line_at(k), no(k), 2, f"cx cy {what}"), ("cx", "cy")))
+            k += 1
+            r, ty, ci = (num(t, k, f) for t, f in zip(_fields(p, line_at(k), no(k), 3, f"radius type id {what}"),
+                                                      ("radius", "type", "id")))
+            k += 1
+            t0, t1 = (num(t, k, f) for t, f in zip(_fields(p, line_at(k), no(k), 2, f"start end time {what}"),
+                                                   ("start", "end")))
+            k += 1
+            if r < 0:
+                raise DataFormatError(f"{p}: line {no(k - 2)}: field 'radius': expected >= 0, found {r}")
+            cyl.append([cx, cy, r])
+            cyl_type.append(int(ty))
+            cyl_id.append(int(ci))
+            cyl_frames.append([int(t0), int(t1)])
     if k < len(lines):
-        raise DataFormatError(f"{p}: line {no(k)}: declared {n_splines} splines but more data follows "
-                              f"({lines[k].strip()[:40]!r})")
-    return splines
+        raise DataFormatError(f"{p}: line {no(k)}: declared {n_splines} splines (and the obstacle sections) but "
+                              f"more data follows ({lines[k].strip()[:40]!r})")
+    obs = VspObstacles(np.asarray(seg, dtype=np.float64).reshape(-1, 2, 2), np.asarray(seg_type, dtype=np.int64),
+                       np.asarray(cyl, dtype=np.float64).reshape(-1, 3), np.asarray(cyl_type, dtype=np.int64),
+                       np.asarray(cyl_id, dtype=np.int64), np.asarray(cyl_frames, dtype=np.int64).reshape(-1, 2))
+    return splines, obs
+
+
+def read_vsp(path: str | Path) -> list[tuple[FloatArray, int]]:
+    """Parse the splines of a vsp file.
+
+    Returns:
+        One ``(points (K, 4) [x px, y px, frame, gaze deg], first line number)`` per spline.
+    Raises:
+        DataFormatError: declared counts that do not match the content, short or garbled rows.
+    """
+    return _parse_vsp(path)[0]
+
+
+def read_vsp_obstacles(path: str | Path) -> VspObstacles:
+    """The line and cylinder obstacle sections of a vsp file, pixels (empty when it has none)."""
+    return _parse_vsp(path)[1]
+
+
+CYLINDER_SIDES = 12  # a cylinder obstacle becomes a regular polygon of this many wall segments
+
+
+def vsp_obstacles_m(obs: VspObstacles, h: FloatArray) -> Obstacles:
+    """The vsp obstacles as wall segments in metres (``h``: pixel -> metre homography).
+
+    Choice: line obstacles become segments (zero-length ones are dropped); only the cylinders
+    present for the whole recording (start = end = 0) become obstacles, as regular
+    ``CYLINDER_SIDES``-gons (the radius mapped as the distance of the mapped centre to the
+    mapped centre + (r, 0)); cylinders with a frame window (objects that come and go, e.g. a
+    parked bicycle) are left out because :class:`Obstacles` is static. The ``type`` fields are
+    kept in :class:`VspObstacles` but not interpreted (the format does not document them).
+    """
+    segs = []
+    if len(obs.lines):
+        a = apply_homography(h, obs.lines[:, 0])
+        b = apply_homography(h, obs.lines[:, 1])
+        keep = np.linalg.norm(b - a, axis=1) > 1e-9
+        segs.append(np.stack([a[keep], b[keep]], axis=1))
+    static = (obs.cylinder_frames[:, 0] == 0) & (obs.cylinder_frames[:, 1] == 0)
+    if static.any():
+        c = obs.cylinders[static]
+        centre = apply_homography(h, c[:, :2])
+        edge = apply_homography(h, c[:, :2] + np.c_[c[:, 2], np.zeros(len(c))])
+        r = np.linalg.norm(edge - centre, axis=1)
+        ang = np.linspace(0.0, 2.0 * np.pi, CYLINDER_SIDES + 1)
+        ring = centre[:, None, :] + r[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)[None]
+        segs.append(np.stack([ring[:, :-1], ring[:, 1:]], axis=2).reshape(-1, 2, 2))
+    if not segs:
+        return Obstacles()
+    out = np.concatenate(segs)
+    if not np.all(np.isfinite(out)):
+        raise DataFormatError("vsp obstacles: the homography maps an obstacle to infinity")
+    return Obstacles(out)
 
 
 def load_ucy(path: str | Path, *, homography: str | Path | None = None) -> Trajectories:
