@@ -1,5 +1,6 @@
-"""UCY vsp files with the optional obstacle sections (students / university recordings): the layout
-of OpenTraj's students03 annotation.vsp, on a hand-made file with every section."""
+"""Obstacles of a scene: UCY vsp files with the optional obstacle sections (students / university
+recordings; the layout of OpenTraj's students03 annotation.vsp, on a hand-made file with every
+section), and HERMES walls measured on the training part only."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -88,3 +89,22 @@ def test_bad_obstacle_sections_name_the_line(tmp_path, cut, needle):
     with pytest.raises(DataFormatError, match=needle) as err:
         read_vsp_obstacles(p)
     assert "annotation.vsp: line" in str(err.value)
+
+
+def test_hermes_walls_come_from_the_training_part_only(tmp_path):
+    """Scrambling the test part of a HERMES file (the last 30 % of frames) leaves the walls as they are."""
+    src = Path(__file__).resolve().parents[2] / "data/raw/HERMES/Corridor-1D/uo-050-180-180.txt"
+    rows = [ln.split() for ln in src.read_text().splitlines() if ln.strip()]
+    frames = sorted({int(float(r[1])) for r in rows})
+    cut = frames[int(0.7 * (len(frames) - 1))]
+    rng = np.random.default_rng(0)
+    out = []
+    for r in rows:
+        if int(float(r[1])) > cut:  # move the test part's people far along the corridor
+            r = r[:2] + [f"{float(r[2]) + rng.uniform(-300, 300):.2f}"] + r[3:]
+        out.append(" ".join(r))
+    d = tmp_path / "Corridor-1D"
+    d.mkdir()
+    (d / src.name).write_text("\n".join(out) + "\n")
+    a, b = load_scene(src), load_scene(d / src.name)
+    np.testing.assert_array_equal(a.obstacles.segments, b.obstacles.segments)
