@@ -23,10 +23,10 @@ def run_rngs(cfg: Config) -> list[np.random.Generator]:
 
 def learn_on_training_split(scene: Scene, *, cfg: Config, progress: Progress = _no_progress) -> SocialModel:
     """The social model of ``scene``'s own training split (:func:`socialfg.learning.learn_model`)."""
-    from socialfg.data import temporal_split
+    from socialfg.data import training_part
     from socialfg.learning import learn_model
 
-    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    train = training_part(scene.trajectories, cfg.data)
     return learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress)
 
 
@@ -100,11 +100,11 @@ def learn_ties(scene: Scene, *, cfg: Config, out: str | Path,
     saved with its provenance as ``model.npz``, plus ``ties.json`` and ``ties.png``."""
     import matplotlib
 
-    from socialfg.data import temporal_split
+    from socialfg.data import training_part
     from socialfg.learning import learn_model
     from socialfg.ties import tie_entropies
 
-    train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    train = training_part(scene.trajectories, cfg.data)
     model = learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress, pcf=True)
     out = Path(out)
     model.save(out / "model.npz")

@@ -20,6 +20,9 @@ from socialfg.errors import ConfigError
 @dataclass(frozen=True)
 class DataConfig:
     train_fraction: float = 0.7  # paper: 70:30 temporal split
+    # the last part of the training range held out for tuning (protocol_split): train = [0, train -
+    # validation), validation = [train - validation, train), test = [train, 1]; 0 = none (as before)
+    validation_fraction: float = 0.0
     resample_hz: float = 0.0  # 0 = keep the file's rate
     sdd_labels: tuple[str, ...] = ("Pedestrian",)
 
@@ -176,6 +179,7 @@ class EvaluationConfig:
     eval_period_s: float = 0.4  # evaluate one frame every this many seconds
     min_robot_duration_s: float = 4.0
     methods: tuple[str, ...] = ("vanilla", "ties")
+    split: str = "test"  # the part robots are evaluated on: "test" (for the tables) or "validation" (for tuning)
 
 
 @dataclass(frozen=True)
@@ -329,6 +333,7 @@ class Config:
 _CHOICES = {
     "sensing.body_model": ("legs", "body"),
     "detection.detector": ("oracle", "geometric", "learned"),
+    "evaluation.split": ("test", "validation"),
     "tracking.motion_model": ("ca", "cv"),
     "tracking.gate": ("mahalanobis", "distance"),
     "imputation.calibration_target": ("kernel", "disk"),
@@ -348,7 +353,7 @@ _NON_NEGATIVE = {"smoothing.impute_period_s", "smoothing.hypotheses", "tracking.
                  "background.confirm_motion_m", "background.no_return_free_m", "detection.stationary_memory_alpha",
                  "sensing.clutter_per_100m2", "sensing.clutter_clearance_m", "sensing.range_noise_per_m",
                  "sensing.grazing_dropout_deg", "sensing.range_resolution_m"}
-_UNIT_INTERVAL = {"background.static_ratio", "data.train_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence",
+_UNIT_INTERVAL = {"background.static_ratio", "data.train_fraction", "data.validation_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence",
                   "sensing.mixed_pixel_prob"}
 
 

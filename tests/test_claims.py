@@ -34,3 +34,17 @@ def test_eth_ties_equals_vanilla_the_gate_stays_closed(tmp_path):
 def test_sparse_hermes_ties_never_worse_than_vanilla(tmp_path):
     mse = _mse(RAW / "HERMES/Corridor-1D/uo-050-180-180.txt", ("vanilla", "ties"), tmp_path)
     assert mse["ties"] <= mse["vanilla"] * (1 + 1e-9), mse
+
+
+def test_validation_split_evaluates_robots_of_the_validation_part_only(tmp_path):
+    """evaluation.split = validation: every evaluated frame lies in the validation part, none in test."""
+    from socialfg.data import protocol_split
+
+    cfg = load_config(None, {"evaluation.max_frames": 4, "evaluation.split": "validation",
+                             "data.validation_fraction": 0.1})
+    scene = load_scene(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt", cfg=cfg.data)
+    res = evaluate(scene, cfg=cfg, methods=("vanilla",), n_robots=2)
+    _, val, test = protocol_split(scene.trajectories, 0.7, 0.1)
+    frames = {r["frame"] for r in res.rows}
+    assert frames and all(val.frame.min() <= f <= val.frame.max() for f in frames)
+    assert not frames & set(test.frame.tolist())

@@ -13,7 +13,7 @@ from socialfg.data.hermes import hermes_walls, load_hermes
 from socialfg.data.kinematics import resample
 from socialfg.data.obstacles import load_map_xml
 from socialfg.data.sdd import load_sdd
-from socialfg.data.split import temporal_split
+from socialfg.data.split import training_part
 from socialfg.data.ucy import load_homography, load_ucy, read_vsp_obstacles, vsp_obstacles_m
 from socialfg.errors import DataFormatError
 from socialfg.types import Obstacles, Scene
@@ -117,7 +117,7 @@ def load_scene(path: str | Path, *, format: str = "auto", homography: str | Path
 
     Obstacles: ``map.xml`` beside ETH/UCY files when present, plus a UCY vsp's own line and
     (whole-recording) cylinder obstacles (:func:`~socialfg.data.ucy.vsp_obstacles_m`), the two corridor walls for HERMES (their length
-    measured on the training part, ``cfg.train_fraction``)
+    measured on the training part, :func:`~socialfg.data.split.training_part`)
     (:func:`~socialfg.data.hermes.hermes_walls`), none for SDD and CSV. ``cfg.resample_hz > 0``
     resamples the table (:func:`~socialfg.data.kinematics.resample`); ``cfg.sdd_labels`` picks the
     SDD classes.
@@ -146,7 +146,7 @@ def load_scene(path: str | Path, *, format: str = "auto", homography: str | Path
         traj = load_hermes(p)
         # the wall length is measured from the data: from its training part only, so nothing of the
         # test part shapes the scene a method is evaluated in
-        obstacles = hermes_walls(p, temporal_split(traj, cfg.train_fraction)[0])
+        obstacles = hermes_walls(p, training_part(traj, cfg))
     elif fmt == "sdd":
         traj = load_sdd(p, labels=cfg.sdd_labels)
     else:

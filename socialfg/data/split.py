@@ -35,6 +35,47 @@ def temporal_split(traj: Trajectories, train_fraction: float = 0.7) -> tuple[Tra
     return traj.select(is_train), traj.select(~is_train)
 
 
+def protocol_split(traj: Trajectories, train_fraction: float = 0.7,
+                   validation_fraction: float = 0.0) -> tuple[Trajectories, Trajectories, Trajectories]:
+    """Train / validation / test parts of the frame range (issue 11's protocol).
+
+    Choice: by time, the validation part is the end of the training range, so the test part is the
+    paper's last 30 % whatever the validation size: train = frames before
+    ``train_fraction - validation_fraction`` of the span, validation = up to ``train_fraction``,
+    test = the rest. Learning (ties, calibration, gate, PCF target, detector data, HERMES walls)
+    sees only the train part; tuning looks at validation; the tables at test. With
+    ``validation_fraction = 0`` the validation part is empty and train/test are
+    :func:`temporal_split`'s.
+
+    Raises:
+        InputError: ``validation_fraction`` outside [0, train_fraction), or what
+            :func:`temporal_split` raises.
+    """
+    if not (0.0 <= validation_fraction < train_fraction):
+        raise InputError(f"data.validation_fraction: expected 0 <= data.validation_fraction < data.train_fraction "
+                         f"({train_fraction}), found {validation_fraction}")
+    train_val, test = temporal_split(traj, train_fraction)
+    if validation_fraction == 0.0:
+        return train_val, train_val.select(train_val.frame < train_val.frame.min() - 1), test
+    cut = split_frame(traj, train_fraction - validation_fraction)
+    return train_val.select(train_val.frame < cut), train_val.select(train_val.frame >= cut), test
+
+
+def training_part(traj: Trajectories, cfg) -> Trajectories:
+    """What learning may see: the train part of :func:`protocol_split` (``cfg``: a ``DataConfig``)."""
+    return protocol_split(traj, cfg.train_fraction, cfg.validation_fraction)[0]
+
+
+def evaluation_part(traj: Trajectories, cfg, split: str = "test") -> Trajectories:
+    """The part robots are evaluated on: ``"test"`` or ``"validation"`` of :func:`protocol_split`."""
+    _, val, test = protocol_split(traj, cfg.train_fraction, cfg.validation_fraction)
+    if split == "validation":
+        if len(val) == 0:
+            raise InputError("evaluation.split = 'validation' needs data.validation_fraction > 0")
+        return val
+    return test
+
+
 def eligible_agents(traj: Trajectories, *, min_duration_s: float):
     """(R,) int64 ids of the people observed for at least ``min_duration_s`` seconds in ``traj``
     (the candidates for a simulated robot: training, calibration, evaluation)."""

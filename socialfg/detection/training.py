@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import Config
-from socialfg.data import eligible_agents, temporal_split
+from socialfg.data import eligible_agents, training_part
 from socialfg.detection.cutouts import aligned_ranges, make_cutouts, point_xy, temporal_cutouts, to_polar_frame
 from socialfg.errors import InputError
 from socialfg.sensing import scan_frames
@@ -116,7 +116,7 @@ def generate_training_data(
     for s_i, (scene, n_s, s_rng) in enumerate(zip(scenes, share, rng.spawn(len(scenes)))):
         if n_s == 0:
             continue
-        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        train = training_part(scene.trajectories, cfg.data)
         elig = eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
         if len(elig) == 0:
             raise InputError(f"{scene.name}: no eligible robot in the training split")

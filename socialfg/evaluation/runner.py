@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import Config, to_dict
-from socialfg.data import eligible_agents, temporal_split
+from socialfg.data import eligible_agents, evaluation_part, training_part
 from socialfg.data import eligible_agents as eligible_robots  # noqa: F401  (old name)
 from socialfg.errors import InputError
 from socialfg.evaluation.io import write_json
@@ -202,7 +202,7 @@ def _with_offline_beliefs(observations: list[FrameObservation], robot, plog: Per
 
 def evaluate_robot(
     traj: Trajectories, scene: Scene, robot_id: int, model: SocialModel, *, cfg: Config,
-    methods: tuple[str, ...], rng: np.random.Generator, split_frame: int,
+    methods: tuple[str, ...], rng: np.random.Generator, split_frame: int, end_frame: int | None = None,
     advance: Callable[[int], None] = lambda n=1: None, pcf_model: PcfModel | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any], Example | None, PerceptionLog]:
     """Evaluate one robot: rows per (frame, method, hypothesis), occlusion, timing, perception log.
@@ -210,7 +210,7 @@ def evaluate_robot(
     ``pcf_model`` (the target PCF of the training split) is required for method ``pcf``.
     """
     lookup = tie_lookup(model.ties, cfg)
-    frames = eval_frames(traj, robot_id, cfg=cfg, split_frame=split_frame)
+    frames = eval_frames(traj, robot_id, cfg=cfg, split_frame=split_frame, end_frame=end_frame)
     rows: list[dict[str, Any]] = []
     occluded: list[NDArray] = []
     timing: dict[str, list[float]] = {}
@@ -385,10 +385,12 @@ def evaluate(
     root = np.random.default_rng(cfg.seed)
     r_model, r_robots, r_eval = root.spawn(3)
     traj = scene.trajectories
-    train, test = temporal_split(traj, cfg.data.train_fraction)
+    train = training_part(traj, cfg.data)
+    test = evaluation_part(traj, cfg.data, cfg.evaluation.split)  # the test part, or validation when tuning
     if len(test) == 0 or len(train) == 0:
         raise InputError(f"{scene.path}: too few frames for a {cfg.data.train_fraction:.0%} train split")
     split_frame = int(test.frame.min())
+    end_frame = int(test.frame.max()) + 1
     robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
     if model is None and ("ties" in methods or "fg" in methods or "fg_offline" in methods):
         model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress)
@@ -402,7 +404,7 @@ def evaluate(
     key = _config_hash(cfg, {"methods": list(methods), "path": scene.path,
                              "calib": [model.calibration.a, model.calibration.b, model.calibration.gate_min_density,
                                        *model.calibration.context]})
-    total = sum(len(eval_frames(traj, r, cfg=cfg, split_frame=split_frame)) for r in robots)
+    total = sum(len(eval_frames(traj, r, cfg=cfg, split_frame=split_frame, end_frame=end_frame)) for r in robots)
     advance = progress("evaluate", total)
     rows: list[dict[str, Any]] = []
     occluded: list[float] = []
@@ -422,7 +424,8 @@ def evaluate(
             advance(extra["n_frames"])
         else:
             r_rows, extra, ex, plog = evaluate_robot(traj, scene, rid, model, cfg=cfg, methods=methods, rng=rr,
-                                                     split_frame=split_frame, advance=advance, pcf_model=pcf_model)
+                                                     split_frame=split_frame, end_frame=end_frame, advance=advance,
+                                                     pcf_model=pcf_model)
             if cache is not None:
                 cache.parent.mkdir(parents=True, exist_ok=True)
                 plog.save(pcache)

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from socialfg.config import Config, to_dict
-from socialfg.data import eligible_agents, temporal_split
+from socialfg.data import eligible_agents, training_part
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import hidden_people, occupancy_mse
 from socialfg.imputation import (
@@ -97,7 +97,8 @@ def provenance(scenes: Sequence[Scene], *, cfg: Config, parts: Sequence[str]) ->
     """Where a model comes from: datasets (name, path), the split used, config hash, code version."""
     return {"version": PROVENANCE_VERSION,
             "datasets": [{"name": s.name, "path": _portable(s.path), "format": s.format} for s in scenes],
-            "split": {"part": "train", "train_fraction": cfg.data.train_fraction},
+            "split": {"part": "train", "train_fraction": cfg.data.train_fraction,
+                      "validation_fraction": cfg.data.validation_fraction},
             "learned": list(parts), "config_hash": config_hash(cfg), "seed": cfg.seed,
             "code_version": code_version()}
 
@@ -231,7 +232,7 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     """
     if not scenes:
         raise ValueError("learn_pooled_model: no scenes")
-    trains = [temporal_split(s.trajectories, cfg.data.train_fraction)[0] for s in scenes]
+    trains = [training_part(s.trajectories, cfg.data) for s in scenes]
     samples = [dataset_ties(tr, cfg=cfg.ties) for tr in trains]
     ties = tie_model_from_samples(np.concatenate([d for d, _ in samples]), np.concatenate([s for _, s in samples]),
                                   cfg=cfg.ties)

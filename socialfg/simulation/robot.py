@@ -77,12 +77,15 @@ def sample_period_s(traj: Trajectories) -> float:
     return step / traj.fps
 
 
-def eval_frames(traj: Trajectories, robot_id: int, *, cfg: Config, split_frame: int | None = None) -> NDArray:
+def eval_frames(traj: Trajectories, robot_id: int, *, cfg: Config, split_frame: int | None = None,
+                end_frame: int | None = None) -> NDArray:
     """Frames of the robot's path to evaluate: after t_c of history, every ``eval_period_s``, at most
-    ``evaluation.max_frames`` (0 = all); only frames ``>= split_frame`` when given."""
+    ``evaluation.max_frames`` (0 = all); only frames ``>= split_frame`` and ``< end_frame`` when given."""
     frames = traj.frame[traj.agent_id == robot_id]
     if split_frame is not None:
         frames = frames[frames >= split_frame]
+    if end_frame is not None:
+        frames = frames[frames < end_frame]
     if len(frames) == 0:
         return frames
     dt = sample_period_s(traj)

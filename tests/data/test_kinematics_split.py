@@ -99,3 +99,31 @@ def test_temporal_split_real_proportions(path):
     cut = tr.frame.min() + 0.7 * span
     assert train.frame.max() < cut <= test.frame.min()
     assert 0.3 < len(train) / len(tr) < 0.9  # seq_eth: 49 % of rows (busier at the end)
+
+
+def test_protocol_split_three_parts_by_time():
+    """Train / validation / test are disjoint, cover the table, keep their order in time, and with
+    no validation part train and test are temporal_split's."""
+    import numpy as np
+
+    from socialfg.config import DataConfig
+    from socialfg.data import evaluation_part, load_scene, protocol_split, temporal_split, training_part
+
+    traj = load_scene(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt").trajectories
+    tr, va, te = protocol_split(traj, 0.7, 0.1)
+    assert len(tr) + len(va) + len(te) == len(traj) and len(va) > 0
+    assert tr.frame.max() < va.frame.min() and va.frame.max() < te.frame.min()
+    t70, test = temporal_split(traj, 0.7)
+    np.testing.assert_array_equal(te.frame, test.frame)  # the test part does not move
+    t60, _ = temporal_split(traj, 0.6)
+    np.testing.assert_array_equal(tr.frame, t60.frame)
+    tr0, va0, te0 = protocol_split(traj, 0.7, 0.0)
+    assert len(va0) == 0
+    np.testing.assert_array_equal(tr0.frame, t70.frame)
+    cfg = DataConfig(validation_fraction=0.1)
+    np.testing.assert_array_equal(training_part(traj, cfg).frame, tr.frame)
+    np.testing.assert_array_equal(evaluation_part(traj, cfg, "validation").frame, va.frame)
+    with pytest.raises(InputError, match="data.validation_fraction"):
+        protocol_split(traj, 0.7, 0.7)
+    with pytest.raises(InputError, match="validation_fraction > 0"):
+        evaluation_part(traj, DataConfig(), "validation")
