@@ -14,7 +14,7 @@ from socialfg.data.kinematics import resample
 from socialfg.data.obstacles import load_map_xml
 from socialfg.data.sdd import load_sdd
 from socialfg.data.split import training_part
-from socialfg.data.ucy import load_homography, load_ucy, read_vsp_obstacles, vsp_obstacles_m
+from socialfg.data.ucy import load_ucy_scene
 from socialfg.errors import DataFormatError
 from socialfg.types import Obstacles, Scene
 
@@ -141,7 +141,7 @@ def load_scene(path: str | Path, *, format: str = "auto", homography: str | Path
     if fmt == "eth":
         traj = load_eth(p)
     elif fmt == "ucy":
-        traj = load_ucy(p, homography=homography)
+        traj, in_vsp = load_ucy_scene(p, homography=homography)  # its own line / cylinder obstacles too
     elif fmt == "hermes":
         traj = load_hermes(p)
         # the wall length is measured from the data: from its training part only, so nothing of the
@@ -153,11 +153,8 @@ def load_scene(path: str | Path, *, format: str = "auto", homography: str | Path
         traj = load_csv(p)
     if fmt in ("eth", "ucy") and (p.parent / "map.xml").is_file():
         obstacles = load_map_xml(p.parent / "map.xml")
-    if fmt == "ucy":  # line and cylinder obstacles in the vsp itself (students, university recordings)
-        in_vsp = vsp_obstacles_m(read_vsp_obstacles(p), load_homography(
-            homography if homography is not None else p.with_name("H.txt")))
-        if len(in_vsp.segments):
-            obstacles = Obstacles(np.concatenate([obstacles.segments, in_vsp.segments]))
+    if fmt == "ucy" and len(in_vsp.segments):  # students, university recordings
+        obstacles = Obstacles(np.concatenate([obstacles.segments, in_vsp.segments]))
     if cfg.resample_hz > 0:
         traj = resample(traj, cfg.resample_hz)
     name = scene_name(p, fmt)

@@ -255,9 +255,20 @@ def load_ucy(path: str | Path, *, homography: str | Path | None = None) -> Traje
     Raises:
         DataFormatError: missing/garbled vsp or H, counts that do not match, frames that decrease.
     """
+    return load_ucy_scene(path, homography=homography)[0]
+
+
+def load_ucy_scene(path: str | Path, *, homography: str | Path | None = None) -> tuple[Trajectories, Obstacles]:
+    """:func:`load_ucy` and the vsp's own obstacles (:func:`vsp_obstacles_m`) from one parse of
+    the file and one read of the homography."""
     p = Path(path)
-    splines = read_vsp(p)
+    splines, obstacles = _parse_vsp(p)
     h = load_homography(homography if homography is not None else p.with_name("H.txt"))
+    return _sampled_trajectories(p, splines, h), vsp_obstacles_m(obstacles, h)
+
+
+def _sampled_trajectories(p: Path, splines: list[tuple[FloatArray, int]], h: FloatArray) -> Trajectories:
+    """The splines mapped with ``h`` and sampled as :func:`load_ucy` describes."""
     frames, agents, poss = [], [], []
     dropped = 0
     for s, (pts, line) in enumerate(splines):
