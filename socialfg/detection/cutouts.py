@@ -148,6 +148,22 @@ def temporal_cutouts(angles: NDArray, ranges: NDArray, prev_aligned: NDArray, *,
     return idx, np.stack([now, before], axis=1)
 
 
+def scan_cutouts(scan, cfg, *, previous=None) -> tuple[NDArray, NDArray]:
+    """The cutouts the network reads for one scan: :func:`make_cutouts`, or with ``previous`` (a
+    temporal network) :func:`temporal_cutouts` with that scan aligned to this one's rays.
+
+    Args:
+        scan: the :class:`~socialfg.types.Scan`; previous: the scan before it, or None.
+        cfg: the cutout settings (``cutout_window_m``, ``cutout_points``, ``cutout_depth_m`` of a
+            ``DetectionConfig``).
+    """
+    kw = dict(window_m=cfg.cutout_window_m, n_points=cfg.cutout_points, depth_m=cfg.cutout_depth_m)
+    if previous is None:
+        return make_cutouts(scan.angles, scan.ranges, **kw)
+    before = aligned_ranges(previous.pose, previous.angles, previous.ranges, scan.pose, scan.angles)
+    return temporal_cutouts(scan.angles, scan.ranges, before, **kw)
+
+
 def point_xy(angles: NDArray, ranges: NDArray, idx: NDArray) -> NDArray:
     """Robot-frame end points of the rays ``idx``.
 

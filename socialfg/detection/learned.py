@@ -28,7 +28,7 @@ from torch import nn
 
 from socialfg.config import DetectionConfig
 from socialfg.detection.base import nms
-from socialfg.detection.cutouts import aligned_ranges, from_polar_frame, make_cutouts, point_xy, temporal_cutouts
+from socialfg.detection.cutouts import from_polar_frame, point_xy, scan_cutouts
 from socialfg.detection.validate import check_scan
 from socialfg.errors import InputError
 from socialfg.types import Detections, Scan
@@ -268,15 +268,11 @@ class LearnedDetector:
         """One-channel cutouts, or with a temporal checkpoint two channels (the previous scan aligned
         to this one's rays; Choice: the first scan of a sequence is its own previous scan, so
         everything looks still there, as it would to a person who just opened their eyes)."""
-        c = self.cfg
         if not self.temporal:
-            return make_cutouts(scan.angles, scan.ranges, window_m=c.cutout_window_m,
-                                n_points=c.cutout_points, depth_m=c.cutout_depth_m)
+            return scan_cutouts(scan, self.cfg)
         prev = self._prev_scan or scan
         self._prev_scan = scan
-        before = aligned_ranges(prev.pose, prev.angles, prev.ranges, scan.pose, scan.angles)
-        return temporal_cutouts(scan.angles, scan.ranges, before, window_m=c.cutout_window_m,
-                                n_points=c.cutout_points, depth_m=c.cutout_depth_m)
+        return scan_cutouts(scan, self.cfg, previous=prev)
 
     def point_predictions(self, scan: Scan) -> tuple[NDArray, NDArray, NDArray]:
         """Per-point outputs for the points with a return.

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import DetectionConfig
-from socialfg.detection.cutouts import aligned_ranges, make_cutouts, point_xy, temporal_cutouts, to_polar_frame
+from socialfg.detection.cutouts import point_xy, scan_cutouts, to_polar_frame
 
 LEG_POINT_RADIUS_M = 0.15  # an annotated leg centre is the mean of its cluster; a leg is ~0.12 m wide
 IGNORE_NEAR_PERSON_M = 0.6  # returns this close to the person are neither person nor background
@@ -44,15 +44,7 @@ def real_scan_points(ann, cfg: DetectionConfig, *, temporal: bool = False) -> tu
     if temporal and ann.previous is None:
         raise ValueError(f"real_scan_points: {ann.name} has no previous scans (with_previous_scans)")
     for k, (scan, legs, person) in enumerate(zip(ann.scans, ann.legs, ann.person)):
-        if temporal:
-            prev = ann.previous[k]
-            idx, cut = temporal_cutouts(scan.angles, scan.ranges,
-                                        aligned_ranges(prev.pose, prev.angles, prev.ranges, scan.pose, scan.angles),
-                                        window_m=cfg.cutout_window_m, n_points=cfg.cutout_points,
-                                        depth_m=cfg.cutout_depth_m)
-        else:
-            idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=cfg.cutout_window_m,
-                                    n_points=cfg.cutout_points, depth_m=cfg.cutout_depth_m)
+        idx, cut = scan_cutouts(scan, cfg, previous=ann.previous[k] if temporal else None)
         if len(idx) == 0:
             continue
         xy = point_xy(scan.angles, scan.ranges, idx)  # laser frame (the scanner stood still)

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import Config
 from socialfg.data import eligible_agents, training_part
-from socialfg.detection.cutouts import aligned_ranges, make_cutouts, point_xy, temporal_cutouts, to_polar_frame
+from socialfg.detection.cutouts import point_xy, scan_cutouts, to_polar_frame
 from socialfg.errors import InputError
 from socialfg.sensing import scan_frames
 from socialfg.types import Scene
@@ -143,16 +143,7 @@ def generate_training_data(
                 if temporal and sf.frame not in prev_of:
                     continue
                 scan, gt_id, gt_pos = sf.scan, sf.gt_id, sf.gt_pos
-                if temporal:
-                    prev = sims[prev_of[sf.frame]].scan
-                    idx, cut = temporal_cutouts(scan.angles, scan.ranges,
-                                                aligned_ranges(prev.pose, prev.angles, prev.ranges, scan.pose,
-                                                               scan.angles),
-                                                window_m=det.cutout_window_m, n_points=det.cutout_points,
-                                                depth_m=det.cutout_depth_m)
-                else:
-                    idx, cut = make_cutouts(scan.angles, scan.ranges, window_m=det.cutout_window_m,
-                                            n_points=det.cutout_points, depth_m=det.cutout_depth_m)
+                idx, cut = scan_cutouts(scan, det, previous=sims[prev_of[sf.frame]].scan if temporal else None)
                 lab, ign, off = scan_labels(scan, gt_id, gt_pos, idx,
                                             min_visible_rays=det.min_visible_rays)
                 keep = ~ign
