@@ -25,8 +25,8 @@ from socialfg.config import load_config
 from socialfg.detection import make_detector
 from socialfg.detection.learned import DEFAULT_CHECKPOINT, REAL_CHECKPOINT
 from socialfg.evaluation.io import write_json
-from socialfg.evaluation.real_scans import (FULL_BAG_TOPIC, TRAIN_BAGS, detection_positions, read_annotated_bag,
-                                            real_bag_paths, recording_index, score_positions)
+from socialfg.evaluation.real_scans import (FULL_BAG_TOPIC, TRAIN_BAGS, annotated_detections, detection_positions,
+                                            matched_scans, read_annotated_bag, real_bag_paths, score_positions)
 from socialfg.io.bags import read_bag
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,16 +59,6 @@ def detector_rows(cfg, anns, recs) -> list[dict]:
 THRESHOLDS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 
 
-def detection_scores_at(det, ann, recording) -> list:
-    """The scores of the detections :func:`detection_positions` keeps at threshold 0, per annotated scan."""
-    det.reset()
-    idx = set(recording_index(ann, recording).tolist())
-    by = {}
-    for i, scan in enumerate(recording):
-        d = det.detect(scan)
-        if i in idx:
-            by[i] = d.score
-    return [by[int(i)] for i in recording_index(ann, recording)]
 
 
 def threshold_rows(cfg, anns, recs) -> list[dict]:
@@ -77,10 +67,9 @@ def threshold_rows(cfg, anns, recs) -> list[dict]:
                                             memory_alpha=cfg.detection.stationary_memory_alpha))
     rows = []
     for name, ann in anns.items():
-        dets = detection_positions(det, ann, threshold=0.0, recording=recs[name])
-        scores = detection_scores_at(det, ann, recs[name])
+        dets = annotated_detections(det, ann, recording=recs[name])  # once; every threshold from it
         for th in THRESHOLDS:
-            s = score_positions(ann, [p[sc >= th] for p, sc in zip(dets, scores)])
+            s = score_positions(ann, [d.pos[d.score >= th] for d in dets])
             rows.append({"bag": name, "part": "training" if name in TRAIN_BAGS else "validation", "threshold": th,
                          **s.as_dict()})
     return rows
@@ -140,13 +129,9 @@ def figure(cfg, ann, smooth_dir: Path, out: Path, *, name: str = "positive_4") -
                                             memory_alpha=cfg.detection.stationary_memory_alpha))
     bg = dataclasses.replace(cfg.background, enabled=True)
     static = StaticReturnMap.from_scans(rec.scans, bg)
-    stamps = np.round(np.array([s.t for s in rec.scans]) * 1e9).astype(np.int64)
-    where = {int(v): i for i, v in enumerate(stamps)}
-    pick = {where[int(v)]: k for k, v in enumerate(ann.stamp_ns) if int(v) in where}
-    raw = []
-    for s in rec.scans:  # in time order: the memory needs the scans before
-        d = det.detect(s)
-        raw.append(d)
+    ks, idx = matched_scans(ann, rec.scans)
+    pick = dict(zip(idx.tolist(), ks.tolist()))  # recording scan -> annotated scan
+    raw = [det.detect(s) for s in rec.scans]  # in time order: the memory needs the scans before
     kept = [reject_background(d, static, bg) for d in raw]
     th = cfg.detection.score_threshold
     n_rej = {i: int((raw[i].score >= th).sum() - (kept[i].score >= th).sum()) for i in pick}

@@ -93,21 +93,15 @@ def _real_scan_scores(rec, est: RecordingEstimate, annotated) -> dict[str, Any]:
     """Detections and each tracker's tracks against the annotated person
     (:mod:`socialfg.evaluation.real_scans`), on the scans of ``rec`` whose header stamps the
     annotated bag holds; the annotation (laser frame) is put in the world with each scan's pose."""
-    from socialfg.evaluation.real_scans import AnnotatedScans, score_positions
+    from socialfg.evaluation.real_scans import AnnotatedScans, matched_scans, score_positions
+    from socialfg.io.bag_read import se2_compose
 
-    stamps = np.round(np.array([s.t for s in rec.scans]) * 1e9).astype(np.int64)
-    where = {int(v): i for i, v in enumerate(stamps)}
-    rows = [(k, where[int(v)]) for k, v in enumerate(annotated.stamp_ns) if int(v) in where]
-    if not rows:
+    ks, idx = matched_scans(annotated, rec.scans)
+    if not len(ks):
         raise InputError(f"--annotations: none of the {len(annotated)} annotated scans has a stamp of "
                          f"{rec.source} (is it the same recording?)")
-    ks, idx = (np.array(v, dtype=np.int64) for v in zip(*rows))
-    person = []
-    for k, i in zip(ks, idx):
-        x, y, th = rec.scans[i].pose
-        c, s_ = np.cos(th), np.sin(th)
-        px, py = annotated.person[k]
-        person.append((x + c * px - s_ * py, y + s_ * px + c * py))
+    poses = np.array([rec.scans[i].pose for i in idx])
+    person = se2_compose(poses, np.c_[annotated.person[ks], np.zeros(len(ks))])[:, :2]
     # scored in the world frame; the annotated region is a laser-frame notion, so it is not reported here
     sub = AnnotatedScans(annotated.name, [rec.scans[i] for i in idx], annotated.stamp_ns[ks],
                          [annotated.legs[k] for k in ks], np.asarray(person), (-180.0, 180.0))

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.errors import DataFormatError
-from socialfg.io.bag_read import iter_messages, open_bag, topic_types
+from socialfg.io.bag_read import open_bag, topic_types
 from socialfg.io.bags import read_bag
 from socialfg.types import Scan
 
@@ -106,7 +106,7 @@ def read_annotated_bag(path: str | Path, *, scan_topic: str = SCAN_TOPIC, legs_t
     scans, legs, stamps = [], [], []
     pending: NDArray | None = None
     k = 0
-    stamp_ns = np.round(np.array([s.t for s in rec.scans]) * 1e9).astype(np.int64)
+    stamp_ns = stamps_ns(rec.scans)
     for kind, val in order:
         if kind == "legs":
             pending = val
@@ -174,18 +174,30 @@ def score_positions(ann: AnnotatedScans, positions: Sequence[NDArray], *,
     return RealScanScore(n, found / n, other / n, in_sector / n)
 
 
+def stamps_ns(scans: Sequence[Scan]) -> NDArray:
+    """(T,) int64 nanosecond stamps of scans (their ``t`` as the LaserScan header held it)."""
+    return np.round(np.array([s.t for s in scans], dtype=np.float64) * 1e9).astype(np.int64)
+
+
+def matched_scans(ann: AnnotatedScans, scans: Sequence[Scan]) -> tuple[NDArray, NDArray]:
+    """The annotated scans that ``scans`` (a recording, possibly cut short) holds, by stamp:
+    (K,) int64 indices into ``ann`` and the (K,) int64 indices into ``scans`` of the same scans."""
+    where = {int(v): i for i, v in enumerate(stamps_ns(scans))}
+    rows = [(k, where[int(v)]) for k, v in enumerate(ann.stamp_ns) if int(v) in where]
+    k, i = (np.array(v, dtype=np.int64) for v in zip(*rows)) if rows else (np.zeros(0, np.int64),) * 2
+    return k, i
+
+
 def recording_index(ann: AnnotatedScans, scans: Sequence[Scan]) -> NDArray:
     """(N,) int64: the index in ``scans`` (the full recording) of each annotated scan, by stamp.
 
     Raises:
         DataFormatError: an annotated scan is not in the recording.
     """
-    stamps = np.round(np.array([s.t for s in scans]) * 1e9).astype(np.int64)
-    where = {int(v): i for i, v in enumerate(stamps)}
-    missing = [int(v) for v in ann.stamp_ns if int(v) not in where]
-    if missing:
-        raise DataFormatError(f"{ann.name}: {len(missing)} annotated scans are not in the recording given")
-    return np.array([where[int(v)] for v in ann.stamp_ns], dtype=np.int64)
+    k, idx = matched_scans(ann, scans)
+    if len(k) < len(ann):
+        raise DataFormatError(f"{ann.name}: {len(ann) - len(k)} annotated scans are not in the recording given")
+    return idx
 
 
 def with_previous_scans(ann: AnnotatedScans, scans: Sequence[Scan]) -> AnnotatedScans:
@@ -195,24 +207,28 @@ def with_previous_scans(ann: AnnotatedScans, scans: Sequence[Scan]) -> Annotated
     return replace(ann, previous=[scans[max(0, int(i) - 1)] for i in idx])
 
 
-def detection_positions(detector, ann: AnnotatedScans, *, threshold: float,
-                        recording: Sequence[Scan] | None = None) -> list[NDArray]:
-    """Run a detector (reset first) and keep, per annotated scan, the detections scoring at least
-    ``threshold``. With ``recording`` (the full bag's scans) the detector sees every scan in order and
-    the annotated ones are picked by stamp (what a memory or a temporal detector needs); without,
-    it sees the annotated scans one after the other."""
+def annotated_detections(detector, ann: AnnotatedScans, *, recording: Sequence[Scan] | None = None) -> list:
+    """Run a detector (reset first); its :class:`~socialfg.types.Detections` on each annotated scan.
+    With ``recording`` (the full bag's scans) the detector sees every scan in order and the annotated
+    ones are picked by stamp (what a memory or a temporal detector needs); without, it sees the
+    annotated scans one after the other."""
     detector.reset()
     if recording is None:
-        dets = [detector.detect(scan) for scan in ann.scans]
-    else:
-        keep = set(recording_index(ann, recording).tolist())
-        by = {}
-        for i, scan in enumerate(recording):
-            d = detector.detect(scan)
-            if i in keep:
-                by[i] = d
-        dets = [by[int(i)] for i in recording_index(ann, recording)]
-    return [d.pos[d.score >= threshold] for d in dets]
+        return [detector.detect(scan) for scan in ann.scans]
+    idx = recording_index(ann, recording)
+    keep = set(idx.tolist())
+    by = {}
+    for i, scan in enumerate(recording):
+        d = detector.detect(scan)
+        if i in keep:
+            by[i] = d
+    return [by[int(i)] for i in idx]
+
+
+def detection_positions(detector, ann: AnnotatedScans, *, threshold: float,
+                        recording: Sequence[Scan] | None = None) -> list[NDArray]:
+    """:func:`annotated_detections`, keeping the detections scoring at least ``threshold``."""
+    return [d.pos[d.score >= threshold] for d in annotated_detections(detector, ann, recording=recording)]
 
 
 def real_bag_paths(root: str | Path) -> dict[str, Path]:
@@ -222,5 +238,5 @@ def real_bag_paths(root: str | Path) -> dict[str, Path]:
 
 
 __all__ = ["AnnotatedScans", "RealScanScore", "read_annotated_bag", "score_positions", "detection_positions",
-           "recording_index", "with_previous_scans",
+           "recording_index", "with_previous_scans", "stamps_ns", "matched_scans", "annotated_detections",
            "real_bag_paths", "recording_name", "TRAIN_BAGS", "VALIDATION_BAGS", "FULL_BAG_TOPIC"]
