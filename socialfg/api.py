@@ -294,6 +294,8 @@ def train_detector_checkpoint(data: list[str | Path], *, cfg: Config, out: str |
     from socialfg.learning.model import code_version, config_hash
 
     scenes = [load_scene(Path(p), cfg=cfg.data) for p in data]
+    start = load_checkpoint(init) if init is not None else None
+    temporal = temporal or (start is not None and int(start["config"].get("in_channels", 1)) == 2)
     anns = []
     if real is not None:
         from socialfg.evaluation.real_scans import TRAIN_BAGS, read_annotated_bag, real_bag_paths
@@ -303,7 +305,7 @@ def train_detector_checkpoint(data: list[str | Path], *, cfg: Config, out: str |
         if missing:
             raise InputError(f"--real {real}: no {', '.join(m + '_extracted.bag' for m in missing)} there")
         anns = [read_annotated_bag(bags[b]) for b in TRAIN_BAGS]
-        if temporal or (init is not None and int(load_checkpoint(init)["config"].get("in_channels", 1)) == 2):
+        if temporal:  # the real points need each annotated scan's previous scan
             from socialfg.evaluation.real_scans import FULL_BAG_TOPIC, with_previous_scans
             from socialfg.io.bags import read_bag
 
@@ -311,7 +313,7 @@ def train_detector_checkpoint(data: list[str | Path], *, cfg: Config, out: str |
                     for a in anns]
     payload, history = train_detector(scenes, cfg=cfg, rng=np.random.default_rng(cfg.seed), progress=progress,
                                       real=anns, real_weight=real_weight, real_person_weight=real_person_weight,
-                                      init=load_checkpoint(init) if init is not None else None, temporal=temporal)
+                                      init=start, temporal=temporal)
     payload["metrics"].update(data=", ".join(str(p) for p in data), split=f"training split, first "
                               f"{cfg.data.train_fraction:.0%} of each recording",
                               init=str(init) if init is not None else "", command=command,

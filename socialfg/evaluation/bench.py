@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from socialfg.config import Config, merge_config
-from socialfg.data import load_scene, temporal_split, training_part
+from socialfg.data import evaluation_part, load_scene, training_part
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.learning import learn_model
 from socialfg.pipeline import tie_lookup
@@ -45,7 +45,7 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
     cfg = merge_config(cfg, {"imputation": {"hypotheses": hypotheses}})
     scene = load_scene(data, cfg=cfg.data)
     traj = scene.trajectories
-    train, test = training_part(traj, cfg.data), temporal_split(traj, cfg.data.train_fraction)[1]
+    train, test = training_part(traj, cfg.data), evaluation_part(traj, cfg.data)
     rng = np.random.default_rng(cfg.seed)
     r_model, r_sim, r_imp = rng.spawn(3)
     t0 = time.perf_counter()
