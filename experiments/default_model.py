@@ -1,9 +1,11 @@
 """The social model shipped with socialfg (``socialfg/models/default.npz``), used by
 ``socialfg smooth --bag`` when no ``--ties`` model is given.
 
-Learned with :func:`socialfg.learning.learn_pooled_model` from the *training* split (first 70 %) of
-every bundled recording (experiments/datasets.py): tie samples pooled, calibration and imputation
-gate fitted on simulated robots of those training splits, no walkable prior (a map of one scene).
+Learned with :func:`socialfg.learning.learn_pooled_model` from every bundled recording
+(experiments/datasets.py): tie samples of their training parts (first 55 %) pooled, calibration
+fitted on simulated robots of those training parts, the imputation gate on simulated robots of
+their validation parts (55-70 %), no walkable prior (a map of one scene). The test parts (last 30 %)
+are never seen.
 Its provenance (datasets, split, config hash, code version) is saved inside the file.
 Runtime: about 10 minutes on 2 cores.
 

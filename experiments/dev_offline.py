@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from socialfg.config import load_config
-from socialfg.data import load_scene, temporal_split
+from socialfg.data import evaluation_part, load_scene, training_part
 from socialfg.evaluation.metrics import match_points
 from socialfg.evaluation.runner import eligible_robots
 from socialfg.evaluation.simulation import robot_frames
@@ -56,8 +56,8 @@ MATCH_M = 0.5
 
 
 def _split(scene, split: str, cfg):
-    train, test = temporal_split(scene.trajectories, cfg.data.train_fraction)
-    return train, (train if split == "train" else test)
+    train = training_part(scene.trajectories, cfg.data)
+    return train, (train if split == "train" else evaluation_part(scene.trajectories, cfg.data, split))
 
 
 def _robots(traj, *, n: int, seed: int, cfg) -> list[int]:
@@ -265,7 +265,7 @@ def score(args, cfg) -> dict:
     results = {}
     for name in args.datasets:
         scene = load_scene(DATASETS[name], cfg=cfg.data)
-        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        train = training_part(scene.trajectories, cfg.data)
         surfaces = TieSurfaces.from_model(learn_tie_model(train, cfg=cfg.ties))
         sc = {"fg": Scores(args.hota), "fg_offline": Scores(args.hota)}
         ms = []
@@ -318,7 +318,7 @@ def score(args, cfg) -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("command", choices=("cache", "score"))
-    p.add_argument("--split", choices=("train", "test"), default="train")
+    p.add_argument("--split", choices=("train", "validation", "test"), default="train")
     p.add_argument("--datasets", nargs="+", default=list(DATASETS), choices=list(DATASETS))
     p.add_argument("--robots", type=int, default=3)
     p.add_argument("--frames", type=int, default=200)

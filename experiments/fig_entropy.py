@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from socialfg.config import load_config, to_dict
-from socialfg.data import load_scene, temporal_split
+from socialfg.data import load_scene, training_part
 from socialfg.evaluation.io import write_csv, write_json
 from socialfg.plotting import new_figure, save_figure
 from socialfg.plotting.figures import plot_entropy_bars
@@ -46,9 +46,9 @@ def main(argv: list[str] | None = None) -> int:
 
     rows, entropies = [], {}
     for name, path in DATASETS.items():
-        # 1. Load and split 70:30 in time.
+        # 1. Load and split in time (the training part).
         scene = load_scene(path, cfg=cfg.data)
-        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        train = training_part(scene.trajectories, cfg.data)
         # 2. Tie histograms on the training split, then their normalised entropies.
         model = learn_tie_model(train, cfg=cfg.ties, frame_stride=stride)
         ent = tie_entropies(model)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from socialfg.config import load_config, to_dict
-from socialfg.data import load_scene, temporal_split
+from socialfg.data import evaluation_part, load_scene, training_part, validation_part
 from socialfg.evaluation.io import write_csv, write_json
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import hidden_people, occupancy_mse
@@ -78,11 +78,11 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     for name, r_data in zip(names, root.spawn(len(names))):
         r_model, r_robots, r_eval = r_data.spawn(3)
-        # 1. Load, split 70:30 in time, learn the social model on the training part.
+        # 1. Load, split train / validation / test in time, learn the social model (gate on validation).
         scene = load_scene(DATASETS[name], cfg=cfg.data)
         traj = scene.trajectories
-        train, test = temporal_split(traj, cfg.data.train_fraction)
-        model = learn_model(train, scene, cfg=cfg, rng=r_model)
+        train, test = training_part(traj, cfg.data), evaluation_part(traj, cfg.data)
+        model = learn_model(train, scene, cfg=cfg, rng=r_model, validation=validation_part(traj, cfg.data))
         lookup = tie_lookup(model.ties, cfg)
         split_frame = int(test.frame.min())
         # 2. Robots drawn among the test-split pedestrians observed long enough.

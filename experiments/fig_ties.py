@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from socialfg.config import load_config, to_dict
-from socialfg.data import load_scene, temporal_split
+from socialfg.data import load_scene, training_part
 from socialfg.evaluation.io import write_csv, write_json
 from socialfg.plotting import new_figure, save_figure
 from socialfg.plotting.figures import TIE_KINDS, plot_tie_grid
@@ -52,9 +52,9 @@ def main(argv: list[str] | None = None) -> int:
 
     models, entropies, rows = {}, {}, []
     for name in FIGURE_DATASETS:
-        # 1. Load and split 70:30 in time; the histograms come from the training part only.
+        # 1. Load and split in time; the histograms come from the training part only.
         scene = load_scene(DATASETS[name], cfg=cfg.data)
-        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        train = training_part(scene.trajectories, cfg.data)
         # 2. Tie histograms p(delta | tau, H) and their normalised entropies.
         model = learn_tie_model(train, cfg=cfg.ties, frame_stride=stride)
         models[name], entropies[name] = model, tie_entropies(model)

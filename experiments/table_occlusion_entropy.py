@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from socialfg.config import load_config
-from socialfg.data import load_scene, temporal_split
+from socialfg.data import load_scene, training_part
 from socialfg.evaluation.io import write_json
 from socialfg.data import eligible_agents as eligible_robots
 from socialfg.sensing import occlusion_classes, scene_occlusion
@@ -41,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, path in DATASETS.items():
         # 1. Load and split.
         scene = load_scene(path, cfg=cfg.data)
-        train, _ = temporal_split(scene.trajectories, cfg.data.train_fraction)
+        train = training_part(scene.trajectories, cfg.data)
         # 2. Occlusion severity over robots drawn among everybody observed long enough.
         rng = np.random.default_rng(cfg.seed)
         elig = eligible_robots(scene.trajectories, min_duration_s=cfg.evaluation.min_robot_duration_s)

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from socialfg.config import load_config, to_dict
-from socialfg.data import load_scene, temporal_split
+from socialfg.data import evaluation_part, load_scene, training_part
 from socialfg.evaluation.io import write_json
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.evaluation.runner import select_robots
@@ -58,7 +58,7 @@ def make_trackers(cfg, surfaces: TieSurfaces, names) -> dict:
 def run_dataset(path: Path, *, cfg, robots: int, max_frames: int, names) -> dict:
     # 1. Load, split, learn the ties on the training split.
     scene = load_scene(path, cfg=cfg.data)
-    train, test = temporal_split(scene.trajectories, cfg.data.train_fraction)
+    train, test = training_part(scene.trajectories, cfg.data), evaluation_part(scene.trajectories, cfg.data)
     surfaces = TieSurfaces.from_model(learn_tie_model(train, cfg=cfg.ties))
     root = np.random.default_rng(cfg.seed)
     _, r_robots, r_eval = root.spawn(3)

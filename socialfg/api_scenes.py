@@ -23,11 +23,12 @@ def run_rngs(cfg: Config) -> list[np.random.Generator]:
 
 def learn_on_training_split(scene: Scene, *, cfg: Config, progress: Progress = _no_progress) -> SocialModel:
     """The social model of ``scene``'s own training split (:func:`socialfg.learning.learn_model`)."""
-    from socialfg.data import training_part
+    from socialfg.data import training_part, validation_part
     from socialfg.learning import learn_model
 
     train = training_part(scene.trajectories, cfg.data)
-    return learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress)
+    return learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress,
+                       validation=validation_part(scene.trajectories, cfg.data))
 
 
 def evaluate_dataset(scene: Scene, *, cfg: Config, out: str | Path, methods: tuple[str, ...],
@@ -100,12 +101,13 @@ def learn_ties(scene: Scene, *, cfg: Config, out: str | Path,
     saved with its provenance as ``model.npz``, plus ``ties.json`` and ``ties.png``."""
     import matplotlib
 
-    from socialfg.data import training_part
+    from socialfg.data import training_part, validation_part
     from socialfg.learning import learn_model
     from socialfg.ties import tie_entropies
 
     train = training_part(scene.trajectories, cfg.data)
-    model = learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress, pcf=True)
+    model = learn_model(train, scene, cfg=cfg, rng=run_rngs(cfg)[0], progress=progress, pcf=True,
+                        validation=validation_part(scene.trajectories, cfg.data))
     out = Path(out)
     model.save(out / "model.npz")
     ent = tie_entropies(model.ties)
@@ -132,7 +134,7 @@ def impute_at(scene: Scene, robot_id: int, *, frame: int | None, model: SocialMo
               out: str | Path, progress: Progress = _no_progress) -> tuple[dict[str, Any], list[Path]]:
     """``socialfg impute``: run the simulated robot to ``frame`` (default: the middle of its test-split
     path), impute there, write ``hypotheses.npz`` (q, detections, each hypothesis) and ``impute.png``."""
-    from socialfg.data import temporal_split
+    from socialfg.data import evaluation_part
     from socialfg.evaluation.metrics import hidden_people
     from socialfg.pipeline import impute_frame, tie_lookup
     from socialfg.simulation import robot_frames
@@ -140,7 +142,7 @@ def impute_at(scene: Scene, robot_id: int, *, frame: int | None, model: SocialMo
     traj = scene.trajectories
     if not np.any(traj.agent_id == robot_id):
         raise InputError(f"robot id {robot_id} is not in {scene.path}")
-    _, test = temporal_split(traj, cfg.data.train_fraction)
+    test = evaluation_part(traj, cfg.data)
     model = model if model is not None else learn_on_training_split(scene, cfg=cfg, progress=progress)
     _, r_sim, r_imp = run_rngs(cfg)
     frames = traj.frame[traj.agent_id == robot_id]

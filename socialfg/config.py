@@ -20,9 +20,9 @@ from socialfg.errors import ConfigError
 @dataclass(frozen=True)
 class DataConfig:
     train_fraction: float = 0.7  # paper: 70:30 temporal split
-    # the last part of the training range held out for tuning (protocol_split): train = [0, train -
-    # validation), validation = [train - validation, train), test = [train, 1]; 0 = none (as before)
-    validation_fraction: float = 0.0
+    # the last part of the training range held out (protocol_split): train = [0, train - validation),
+    # validation = [train - validation, train) (the gate's fit, tuning), test = [train, 1]; 0 = none
+    validation_fraction: float = 0.15
     resample_hz: float = 0.0  # 0 = keep the file's rate
     sdd_labels: tuple[str, ...] = ("Pedestrian",)
 

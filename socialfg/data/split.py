@@ -66,6 +66,12 @@ def training_part(traj: Trajectories, cfg) -> Trajectories:
     return protocol_split(traj, cfg.train_fraction, cfg.validation_fraction)[0]
 
 
+def validation_part(traj: Trajectories, cfg) -> Trajectories:
+    """The validation part of :func:`protocol_split` (empty when ``cfg.validation_fraction`` is 0):
+    what the imputation gate is fitted on, held out from the calibration (``cfg``: a ``DataConfig``)."""
+    return protocol_split(traj, cfg.train_fraction, cfg.validation_fraction)[1]
+
+
 def evaluation_part(traj: Trajectories, cfg, split: str = "test") -> Trajectories:
     """The part robots are evaluated on: ``"test"`` or ``"validation"`` of :func:`protocol_split`."""
     _, val, test = protocol_split(traj, cfg.train_fraction, cfg.validation_fraction)

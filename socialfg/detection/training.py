@@ -82,7 +82,7 @@ def generate_training_data(
     """Cutouts, labels and offsets from simulated scans of the training splits.
 
     Per scene (``n_scans`` spread evenly over the scenes): the training split
-    (``temporal_split(traj, cfg.data.train_fraction)``), up to ``MAX_ROBOTS_PER_SCENE`` random
+    (:func:`~socialfg.data.training_part`), up to ``MAX_ROBOTS_PER_SCENE`` random
     eligible pedestrians (observed >= ``cfg.evaluation.min_robot_duration_s``) replaced in turn
     by the robot, every k-th frame of each path (k chosen so the scene yields its share, random
     start), sensing noise ``train_noise_std_m`` and dropouts ``train_dropout_prob`` on. Points on

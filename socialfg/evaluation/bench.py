@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from socialfg.config import Config, merge_config
-from socialfg.data import evaluation_part, load_scene, training_part
+from socialfg.data import evaluation_part, load_scene, training_part, validation_part
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.learning import learn_model
 from socialfg.pipeline import tie_lookup
@@ -49,7 +49,7 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
     rng = np.random.default_rng(cfg.seed)
     r_model, r_sim, r_imp = rng.spawn(3)
     t0 = time.perf_counter()
-    model = learn_model(train, scene, cfg=cfg, rng=r_model)
+    model = learn_model(train, scene, cfg=cfg, rng=r_model, validation=validation_part(traj, cfg.data))
     learn_s = time.perf_counter() - t0
     lookup = tie_lookup(model.ties, cfg)
     from socialfg.graph.build import TieSurfaces

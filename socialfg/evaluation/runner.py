@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import Config, to_dict
-from socialfg.data import eligible_agents, evaluation_part, training_part
+from socialfg.data import eligible_agents, evaluation_part, training_part, validation_part
 from socialfg.data import eligible_agents as eligible_robots  # noqa: F401  (old name)
 from socialfg.errors import InputError
 from socialfg.evaluation.io import write_json
@@ -393,7 +393,8 @@ def evaluate(
     end_frame = int(test.frame.max()) + 1
     robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
     if model is None and ("ties" in methods or "fg" in methods or "fg_offline" in methods):
-        model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress)
+        model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress,
+                            validation=validation_part(traj, cfg.data))
     elif model is None:
         model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())
     pcf_model = None

@@ -6,8 +6,11 @@ ETH). The gate decides per frame from one feature, the *detected density*
 .. math:: \rho = \frac{\#\{\text{detections within } r_{nav} \text{ of the robot}\}}{\pi r_{nav}^2}
           \quad [\text{people}/\text{m}^2],
 
-and opens when :math:`\rho \ge \rho^*`. The threshold :math:`\rho^*` is learned on the training
-split (:func:`fit_gate`), with the calibration's simulated robots: for every training frame the MSE
+and opens when :math:`\rho \ge \rho^*`. The threshold :math:`\rho^*` is learned (:func:`fit_gate`)
+on simulated robots of the *validation* part of the recording (``data.validation_fraction``,
+:func:`socialfg.data.validation_part`): frames the calibration of q was not fitted on, later in
+time, as the test part is. Without a validation part it falls back to the calibration's own
+simulated training robots (in-sample, optimistic). For every such frame the MSE
 gain of imputation over the detections alone, :math:`g_f = \mathrm{MSE}_{vanilla} - \mathrm{MSE}_{ties}`;
 :math:`\rho^*` maximises the total gain :math:`\sum_{f: \rho_f \ge \rho^*} g_f` over the frames' own
 densities among the thresholds whose frames gain with confidence, and is :math:`+\infty` (never

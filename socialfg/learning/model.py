@@ -1,9 +1,10 @@
 """The social model, learned from training data only, saved as one object with its provenance.
 
-What is learned (each from the *training* split of a recording, or pooled over several):
-tie histograms (paper §Social Ties), the walkable prior, the calibration of q with its imputation
-gate (simulated robots in the training split: ground truth of the training split only), and the
-PCF baseline's statistics. :func:`learn_model` learns on one scene, :func:`learn_pooled_model` on
+What is learned (each from the *training* part of a recording, or pooled over several):
+tie histograms (paper §Social Ties), the walkable prior, the calibration of q (simulated robots in
+the training part: ground truth of the training part only), its imputation gate (simulated robots
+in the *validation* part, held out from the calibration; the training part when there is none), and
+the PCF baseline's statistics. :func:`learn_model` learns on one scene, :func:`learn_pooled_model` on
 several (the default model shipped with the package, :mod:`socialfg.learning.default`).
 """
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from socialfg.config import Config, to_dict
-from socialfg.data import eligible_agents, training_part
+from socialfg.data import eligible_agents, training_part, validation_part
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import hidden_people, occupancy_mse
 from socialfg.imputation import (
@@ -158,15 +159,22 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
 
 
 def _fit(data: _CalibrationData, ties: TieModel, walk: WalkableMap | None, *, cfg: Config,
-         rng: np.random.Generator) -> Calibration:
-    """The logistic map of q, then the imputation gate on the same frames."""
+         rng: np.random.Generator, held_out: _CalibrationData | None = None) -> Calibration:
+    """The logistic map of q on the training frames, then the imputation gate on ``held_out``'s
+    frames (simulated robots of the validation part) or, without any, on the same training frames.
+
+    Why held out: the gate's question is whether the fitted q gains on frames it was not fitted on,
+    and later in the recording (crowd density is not stationary over a run). Fitted on the
+    calibration's own frames it opened on bo-360-090 and then lost 5 % on the test robots.
+    """
     if not data.feats:
         return default_calibration(cfg)
     calib = fit_calibration(np.concatenate(data.feats, axis=0), np.concatenate(data.labels),
                             label_radius_m=cfg.imputation.calibration_label_radius_m,
                             target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
-    gate = fit_training_gate(data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg, rng=rng,
-                             walks=data.walks)
+    gate_data = held_out if held_out is not None and held_out.frames else data
+    gate = fit_training_gate(gate_data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg,
+                             rng=rng, walks=gate_data.walks)
     return replace(calib, gate_min_density=gate)
 
 
@@ -194,18 +202,24 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
 
 
 def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.random.Generator,
-                progress: Progress = _no_progress, pcf: bool = False) -> SocialModel:
+                progress: Progress = _no_progress, pcf: bool = False,
+                validation: Trajectories | None = None) -> SocialModel:
     """Tie histograms, walkable prior, calibration and gate (and, with ``pcf``, the PCF baseline's
-    target) from the training split ``train`` of ``scene`` only."""
+    target) from the training split ``train`` of ``scene`` only; with a non-empty ``validation``
+    part (:func:`socialfg.data.validation_part`) the gate is fitted on simulated robots there."""
     ties = learn_tie_model(train, cfg=cfg.ties)
     walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
             if cfg.imputation.use_walkable else None)
     calib = default_calibration(cfg)
     if cfg.imputation.calibrate:
-        data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=rng, progress=progress)
-        calib = _fit(data, ties, walk, cfg=cfg, rng=data.rng)
+        r_cal, r_val = rng.spawn(2) if validation is not None and len(validation) else (rng, None)
+        data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress)
+        held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress)
+                if r_val is not None else None)
+        calib = _fit(data, ties, walk, cfg=cfg, rng=data.rng, held_out=held)
     pcf_model = _learn_pcf(train, scene, cfg) if pcf else None
     parts = ["ties", "walkable" if walk is not None else "", "calibration" if cfg.imputation.calibrate else "",
+             "gate on validation" if cfg.imputation.calibrate and validation is not None and len(validation) else "",
              "pcf" if pcf else ""]
     return SocialModel(ties, calib, walk, pcf=pcf_model,
                        provenance=provenance([scene], cfg=cfg, parts=[p for p in parts if p]))
@@ -224,8 +238,8 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     """One social model from the training splits of several recordings (the shipped default).
 
     Choice: tie samples of every recording are pooled before the histograms (a recording with more
-    pairs weighs more); the calibration and gate are fitted on the pooled simulated training robots
-    of every recording, each with its own scene's walkable prior; the model itself carries no
+    pairs weighs more); the calibration is fitted on the pooled simulated training robots of every
+    recording and the gate on their pooled validation robots, each with its own scene's walkable prior; the model itself carries no
     walkable prior (a map of one scene's frame, meaningless for another recording: a recording
     brings its own, :func:`socialfg.pipeline.recording.recording_walkable`) and no PCF target
     (the PCF baseline needs the target scene's density).
@@ -233,6 +247,7 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     if not scenes:
         raise ValueError("learn_pooled_model: no scenes")
     trains = [training_part(s.trajectories, cfg.data) for s in scenes]
+    vals = [validation_part(s.trajectories, cfg.data) for s in scenes]
     samples = [dataset_ties(tr, cfg=cfg.ties) for tr in trains]
     ties = tie_model_from_samples(np.concatenate([d for d, _ in samples]), np.concatenate([s for _, s in samples]),
                                   cfg=cfg.ties)
@@ -240,15 +255,21 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     r_cal, r_gate = rng.spawn(2)
     if cfg.imputation.calibrate:
         data = _CalibrationData([], [], [], None, [])
-        for i, (scene, train, r) in enumerate(zip(scenes, trains, r_cal.spawn(len(scenes)))):
+        held = _CalibrationData([], [], [], None, [])
+        for i, (scene, train, val, r) in enumerate(zip(scenes, trains, vals, r_cal.spawn(len(scenes)))):
             walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
                     if cfg.imputation.use_walkable else None)
-            d = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r, progress=progress,
-                                  robot_offset=i * ROBOT_ID_STRIDE)
-            data.feats += d.feats
-            data.labels += d.labels
-            data.frames += d.frames
-            data.walks += d.walks
-        calib = _fit(data, ties, None, cfg=cfg, rng=r_gate)
+            r_train, r_val = r.spawn(2) if len(val) else (r, None)
+            parts_ = [(data, train, r_train)] + ([(held, val, r_val)] if r_val is not None else [])
+            for into, part, rp in parts_:
+                d = _calibration_data(part, scene, ties, walk, cfg=cfg, rng=rp, progress=progress,
+                                      robot_offset=i * ROBOT_ID_STRIDE)
+                into.feats += d.feats
+                into.labels += d.labels
+                into.frames += d.frames
+                into.walks += d.walks
+        calib = _fit(data, ties, None, cfg=cfg, rng=r_gate, held_out=held)
     parts = ["ties", "calibration"] if cfg.imputation.calibrate else ["ties"]
+    if cfg.imputation.calibrate and any(len(v) for v in vals):
+        parts.append("gate on validation")
     return SocialModel(ties, calib, None, provenance=provenance(scenes, cfg=cfg, parts=parts))

@@ -126,4 +126,11 @@ def test_protocol_split_three_parts_by_time():
     with pytest.raises(InputError, match="data.validation_fraction"):
         protocol_split(traj, 0.7, 0.7)
     with pytest.raises(InputError, match="validation_fraction > 0"):
-        evaluation_part(traj, DataConfig(), "validation")
+        evaluation_part(traj, DataConfig(validation_fraction=0.0), "validation")
+    # the default protocol holds out 15 %: validation_part is what the gate is fitted on
+    from socialfg.data import validation_part
+
+    d = DataConfig()
+    assert d.validation_fraction == 0.15
+    np.testing.assert_array_equal(validation_part(traj, d).frame, protocol_split(traj, 0.7, 0.15)[1].frame)
+    assert len(validation_part(traj, DataConfig(validation_fraction=0.0))) == 0
