@@ -91,7 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default="vanilla,ties,fg")
     ap.add_argument("--targets", default="", help="comma-separated names (default: HERMES, ETH and UCY)")
     ap.add_argument("--no-default", action="store_true", help="skip the shipped default model")
+    ap.add_argument("--fg-models", default="own,leave-one-out",
+                    help="models evaluated with fg as well (fg is ~5x slower; the others: vanilla and ties)")
     ap.add_argument("--out", type=Path, default=Path("results/transfer"))
+    ap.add_argument("--table-only", action="store_true",
+                    help="only assemble transfer.md from the per-target rows already in --out (parallel runs)")
     args = ap.parse_args(argv)
     cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": args.max_frames,
                                     "imputation.hypotheses": args.hypotheses})
@@ -107,11 +111,13 @@ def main(argv: list[str] | None = None) -> int:
     pooled: dict[tuple[str, ...], SocialModel] = {}
     default = None if args.no_default else SocialModel.load(REPO / "socialfg" / "models" / "default.npz")
     rows = []
-    for target in targets:
+    fg_models = {t.strip() for t in args.fg_models.split(",")}
+    for target in ([] if args.table_only else targets):
         sc = scene(target)
         slug = target.replace(" ", "_")
         t0 = time.time()
-        own = evaluate(sc, cfg=cfg, methods=methods, n_robots=args.robots, cache_dir=args.out / "cache" / slug)
+        own = evaluate(sc, cfg=cfg, methods=methods if "own" in fg_models else tuple(m for m in methods if m != "fg"),
+                       n_robots=args.robots, cache_dir=args.out / "cache" / slug)
         robots = own.summary["robots"]
         results = {"own": own.summary}
         models = {}
@@ -123,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         if default is not None:
             models["default"] = default
         for tag, model in models.items():
-            res = evaluate(sc, cfg=cfg, methods=methods, robot_ids=robots, model=with_target_walkable(model, sc, cfg),
+            meths = methods if tag in fg_models else tuple(m for m in methods if m != "fg")
+            res = evaluate(sc, cfg=cfg, methods=meths, robot_ids=robots, model=with_target_walkable(model, sc, cfg),
                            cache_dir=args.out / "cache" / f"{slug}-{tag}")
             results[tag] = res.summary
         for tag, s in results.items():
@@ -131,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
                    "density": s["density_mean"], "gate": s["model"]["calibration"]["gate_min_density"],
                    "vanilla": s["methods"]["vanilla"]["mse"]}
             for m in methods:
-                if m == "vanilla":
+                if m == "vanilla" or m not in s["methods"]:
                     continue
                 ratio, worse = worse_than_vanilla(s, m)
                 row[m] = {"ratio": ratio, "worse": worse, "recall": s["methods"][m]["hidden_recall"],
@@ -141,7 +148,14 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps(row), flush=True)
         write_json(args.out / f"{slug}.json", {k: {kk: v[kk] for kk in ("robots", "n_frames", "methods", "model",
                                                                          "per_robot")} for k, v in results.items()})
+        write_json(args.out / f"rows_{slug}.json", [r for r in rows if r["target"] == target])
         print(f"{target}: {time.time() - t0:.0f} s", flush=True)
+    # the table: every target's rows in --out (runs over different --targets may share the folder)
+    rows = []
+    for name in HERMES + ETH_UCY:
+        f = args.out / f"rows_{name.replace(' ', '_')}.json"
+        if f.exists():
+            rows += json.loads(f.read_text())
     write_json(args.out / "transfer.json", {"seed": cfg.seed, "robots": args.robots, "max_frames": args.max_frames,
                                             "hypotheses": args.hypotheses, "methods": list(methods), "rows": rows})
     others = [m for m in methods if m != "vanilla"]
@@ -152,6 +166,9 @@ def main(argv: list[str] | None = None) -> int:
         gate = "closed" if r["gate"] is None else f"{r['gate']:.3f}"
         cells = []
         for m in others:
+            if m not in r:
+                cells += ["–", "–"]
+                continue
             c = r[m]
             prec = "–" if c["precision"] is None else f"{c['precision']:.2f}"
             cells += [f"{c['ratio']:.3f}{' worse' if c['worse'] else ''}", f"{c['recall']:.2f} / {prec}"]

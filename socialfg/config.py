@@ -168,6 +168,9 @@ class ImputationConfig:
     claim: bool = True  # a virtual agent accounts for the hidden occupancy it explains
     gate: bool = True  # impute only where the training split says it pays (imputation.gate); false = paper
     context_features: bool = True  # calibrate q on the tie product plus the cell's context; false = tie product only
+    # re-fit the scale and offset of q's logit on the validation part's simulated robots (later in
+    # time than the training part: crowd density drifts over a run); false = the training fit as is
+    recalibrate: bool = True
 
 
 @dataclass(frozen=True)

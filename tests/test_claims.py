@@ -1,4 +1,5 @@
-"""The README's headline claims, at a small size (2 test robots x 8 frames per recording, seed 0):
+"""The README's headline claims, at a small size (2 test robots x 8 frames per recording, seed 0,
+the default protocol: train 55 %, gate on validation 55-70 %, test 70-100 %):
 a benchmark that fails when one stops holding. The README tables are the full-size runs."""
 from __future__ import annotations
 
@@ -14,10 +15,19 @@ RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
 pytestmark = pytest.mark.slow
 
 
-def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path) -> dict[str, float]:
+def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path, model=None) -> dict[str, float]:
     cfg = load_config(None, {"evaluation.max_frames": 8, "imputation.hypotheses": 3})
     scene = load_scene(path, cfg=cfg.data)
-    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=2, cache_dir=tmp_path / "cache")
+    if model is not None:  # a pooled model brings no walkable prior: the target's own, as table_transfer
+        from dataclasses import replace
+
+        from socialfg.data import training_part
+        from socialfg.imputation import walkable_map
+
+        train = training_part(scene.trajectories, cfg.data)
+        model = replace(model, walkable=walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m,
+                                                     obstacles=scene.obstacles))
+    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=2, cache_dir=tmp_path / "cache", model=model)
     return {m: v["mse"] for m, v in res.summary["methods"].items()}
 
 
@@ -34,6 +44,15 @@ def test_eth_ties_equals_vanilla_the_gate_stays_closed(tmp_path):
 def test_sparse_hermes_ties_never_worse_than_vanilla(tmp_path):
     mse = _mse(RAW / "HERMES/Corridor-1D/uo-050-180-180.txt", ("vanilla", "ties"), tmp_path)
     assert mse["ties"] <= mse["vanilla"] * (1 + 1e-9), mse
+
+
+def test_default_model_never_worse_than_vanilla_on_a_sparse_run(tmp_path):
+    """The model shipped with the package (smooth --bag's) on the sparse uo-050 and bo-075 runs."""
+    from socialfg.api import load_model
+
+    for run in ("Corridor-1D/uo-050-180-180.txt", "Corridor-2D/bo-360-075-075.txt"):
+        mse = _mse(RAW / "HERMES" / run, ("vanilla", "ties"), tmp_path / run, model=load_model())
+        assert mse["ties"] <= mse["vanilla"] * (1 + 1e-9), (run, mse)
 
 
 def test_validation_split_evaluates_robots_of_the_validation_part_only(tmp_path):

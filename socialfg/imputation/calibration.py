@@ -125,6 +125,38 @@ def fit_calibration(features: NDArray, labels: NDArray, *, label_radius_m: float
     return make(float(coef[0]), b, tuple(float(c) for c in coef[1:]))
 
 
+def calibration_logit(calibration: Calibration, features: NDArray) -> NDArray:
+    """The fitted logit :math:`a f + b + \\sum_i c_i g_i` of feature rows as :func:`fit_calibration` takes them."""
+    f = np.asarray(features, dtype=np.float64)
+    f = f.reshape(-1, 1) if f.ndim == 1 else f
+    w = np.r_[calibration.a, np.asarray(calibration.context, dtype=np.float64)]
+    if f.shape[1] != len(w):
+        raise ShapeError(f"calibration_logit: {f.shape[1]} feature columns for {len(w)} weights")
+    return f @ w + calibration.b
+
+
+def recalibrate(calibration: Calibration, features: NDArray, labels: NDArray) -> Calibration:
+    r"""Platt re-fit on held-out samples: :math:`q' = \sigma(\alpha z + \beta)`, z the fitted logit.
+
+    Beyond the paper (``imputation.recalibrate``). Fitted on the validation part, later in time
+    than the training part, it corrects q's scale where the crowd drifted (density is not
+    stationary over a HERMES run) without re-learning which features matter. The result is the
+    same logistic form with every weight scaled by :math:`\alpha` and the intercept
+    :math:`\alpha b + \beta`. No samples: ``calibration`` unchanged.
+    """
+    f = np.asarray(features, dtype=np.float64)
+    if len(f) == 0:
+        return calibration
+    z = calibration_logit(calibration, f)
+    p = fit_calibration(z, labels, label_radius_m=calibration.label_radius_m, target=calibration.target,
+                        kernel_sigma_m=calibration.kernel_sigma_m)
+    alpha, beta = p.a, p.b
+    return Calibration(alpha * calibration.a, alpha * calibration.b + beta, calibration.label_radius_m,
+                       calibration.target, calibration.kernel_sigma_m,
+                       context=tuple(alpha * c for c in calibration.context),
+                       gate_min_density=calibration.gate_min_density)
+
+
 def calibration_samples(detections: Detections, communities: Communities, blind: BlindSpotGrid,
                         lookup: TieLookup, hidden_pos: NDArray, *, robot_pos: NDArray,
                         cfg: ImputationConfig, walkable: NDArray | None = None,

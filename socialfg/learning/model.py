@@ -28,6 +28,7 @@ from socialfg.imputation import (
     walkable_map,
     walkable_on_grid,
 )
+from socialfg.imputation.calibration import recalibrate
 from socialfg.imputation.gate import detected_density, fit_gate
 from socialfg.imputation.pcf import learn_pcf
 from socialfg.pipeline import impute_frame, tie_lookup
@@ -160,8 +161,9 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
 
 def _fit(data: _CalibrationData, ties: TieModel, walk: WalkableMap | None, *, cfg: Config,
          rng: np.random.Generator, held_out: _CalibrationData | None = None) -> Calibration:
-    """The logistic map of q on the training frames, then the imputation gate on ``held_out``'s
-    frames (simulated robots of the validation part) or, without any, on the same training frames.
+    """The logistic map of q on the training frames (with ``imputation.recalibrate``, its logit's
+    scale and offset re-fitted on ``held_out``), then the imputation gate on ``held_out``'s frames
+    (simulated robots of the validation part) or, without any, on the same training frames.
 
     Why held out: the gate's question is whether the fitted q gains on frames it was not fitted on,
     and later in the recording (crowd density is not stationary over a run). Fitted on the
@@ -173,6 +175,8 @@ def _fit(data: _CalibrationData, ties: TieModel, walk: WalkableMap | None, *, cf
                             label_radius_m=cfg.imputation.calibration_label_radius_m,
                             target=cfg.imputation.calibration_target, kernel_sigma_m=cfg.evaluation.kernel_sigma_m)
     gate_data = held_out if held_out is not None and held_out.frames else data
+    if cfg.imputation.recalibrate and gate_data is not data and gate_data.feats:
+        calib = recalibrate(calib, np.concatenate(gate_data.feats, axis=0), np.concatenate(gate_data.labels))
     gate = fit_training_gate(gate_data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg,
                              rng=rng, walks=gate_data.walks)
     return replace(calib, gate_min_density=gate)

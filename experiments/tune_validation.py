@@ -1,0 +1,72 @@
+"""Tuning runs that never touch the test part (issue 11): ``ties`` / ``vanilla`` and hidden-person
+recall / precision for config overrides, on the validation part or on a nested split.
+
+``--nested`` (default): everything inside the first 70 % of each recording. ``data.train_fraction``
+becomes 0.55, so the model learns on 0-40 %, fits its gate on 40-55 % and robots are scored on
+55-70 %, the protocol's validation part; use it to judge anything the gate itself depends on.
+``--no-nested``: the protocol as shipped, robots of the validation part (``evaluation.split =
+validation``; the gate was fitted on that part too, with other simulated robots, so it flatters
+the gate). One JSON line per recording and override set:
+
+    python experiments/tune_validation.py --datasets "HERMES bo-360-090-090,HERMES uo-180-180-180" \\
+        --set imputation.eps_s=0.6 [--set ...] [--robots 6] [--max-frames 20] [--hypotheses 5]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from socialfg.config import load_config
+from socialfg.data import load_scene
+from socialfg.evaluation.runner import evaluate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from datasets import DATASETS  # noqa: E402
+
+
+def _value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--datasets", required=True, help="comma-separated names of experiments/datasets.py")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
+    ap.add_argument("--robots", type=int, default=6)
+    ap.add_argument("--max-frames", type=int, default=20)
+    ap.add_argument("--hypotheses", type=int, default=5)
+    ap.add_argument("--methods", default="vanilla,ties")
+    ap.add_argument("--nested", action=argparse.BooleanOptionalAction, default=True)
+    ap.add_argument("--config", type=Path, default=None)
+    args = ap.parse_args(argv)
+    over = {"evaluation.max_frames": args.max_frames, "imputation.hypotheses": args.hypotheses}
+    over.update({"data.train_fraction": 0.55} if args.nested else {"evaluation.split": "validation"})
+    for kv in args.set:
+        key, _, val = kv.partition("=")
+        over[key] = _value(val)
+    cfg = load_config(args.config, over)
+    methods = tuple(m.strip() for m in args.methods.split(","))
+    for name in (n.strip() for n in args.datasets.split(",")):
+        t0 = time.time()
+        res = evaluate(load_scene(DATASETS[name], cfg=cfg.data), cfg=cfg, n_robots=args.robots, methods=methods)
+        m = res.summary["methods"]
+        row = {"dataset": name, "set": args.set, "nested": args.nested,
+               "gate": res.summary["model"]["calibration"]["gate_min_density"]}
+        for meth in methods[1:]:
+            row[meth] = {"ratio": round(m[meth]["mse"] / m["vanilla"]["mse"], 3),
+                         "recall": round(m[meth]["hidden_recall"], 3),
+                         "precision": None if m[meth]["hidden_precision"] is None else round(m[meth]["hidden_precision"], 3),
+                         "virtual": round(m[meth]["n_virtual_mean"], 1)}
+        row["s"] = round(time.time() - t0)
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
