@@ -159,7 +159,7 @@ class ImputationConfig:
     min_separation_m: float = 0.35  # no two agents closer than this (body exclusion)
     use_walkable: bool = True
     tie_evidence: bool = True  # false = ablation: q from the calibrated prior of unseen walkable cells only
-    walkable_dilate_m: float = 0.5  # walkable prior: training positions dilated by this (0.25 measured worse)
+    walkable_dilate_m: float = 0.0  # walkable prior: training positions dilated by this (chosen on validation, docs/tuning.md)
     calibrate: bool = True
     calibration_robots: int = 6
     calibration_frames: int = 40
@@ -313,6 +313,8 @@ class SmoothingConfig:
     impute_period_s: float = 0.0  # impute every this many seconds (0 = every scan)
     hypotheses: int = 0  # H per imputed scan; 0 = imputation.hypotheses
     recording_walkable: bool = True  # a model without a walkable prior gets the recording's own (tracked positions)
+    # dilation of that prior (a recording's tracks are few and noisy: wider than the dataset prior's)
+    walkable_dilate_m: float = 0.5
 
 
 @dataclass(frozen=True)

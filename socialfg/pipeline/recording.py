@@ -111,7 +111,7 @@ def offline_beliefs(smoothed: Sequence[Tracks], indices: Sequence[int], *, histo
 
 def recording_walkable(tracks: Sequence[Tracks], *, cfg: Config):
     """Where people walked in this recording, known with hindsight: the positions of every track at
-    the scans where it was detected, dilated by ``imputation.walkable_dilate_m``
+    the scans where it was detected, dilated by ``smoothing.walkable_dilate_m``
     (:func:`socialfg.imputation.walkable_map`, no walls known). None without any detected track.
 
     Choice: a model pooled over other recordings carries no walkable prior (each is a map of its
@@ -124,7 +124,7 @@ def recording_walkable(tracks: Sequence[Tracks], *, cfg: Config):
     pos = np.concatenate(pos) if pos else np.zeros((0, 2))
     if len(pos) == 0:
         return None
-    return walkable_map(pos, dilate_m=cfg.imputation.walkable_dilate_m)
+    return walkable_map(pos, dilate_m=cfg.smoothing.walkable_dilate_m)
 
 
 def imputed_indices(t: NDArray, *, cfg: Config) -> NDArray:
