@@ -27,18 +27,16 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from scipy.stats import t as student_t
 
 from socialfg.config import load_config
-from socialfg.data import load_scene, training_part
+from socialfg.data import load_scene
 from socialfg.evaluation.io import write_json
 from socialfg.evaluation.runner import evaluate
-from socialfg.imputation import walkable_map
-from socialfg.learning import learn_pooled_model
+from socialfg.learning import learn_pooled_model, with_scene_walkable
 from socialfg.types import SocialModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -70,15 +68,6 @@ def worse_than_vanilla(summary: dict, method: str) -> tuple[float, bool]:
     d = np.asarray(d)
     lower = d.mean() - student_t.ppf(CONFIDENCE, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))
     return ratio, bool(lower > 0)
-
-
-def with_target_walkable(model: SocialModel, scene, cfg) -> SocialModel:
-    """The pooled model with the target's own walkable prior (its training part)."""
-    if not cfg.imputation.use_walkable:
-        return model
-    train = training_part(scene.trajectories, cfg.data)
-    return replace(model, walkable=walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m,
-                                                obstacles=scene.obstacles))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -130,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
             models["default"] = default
         for tag, model in models.items():
             meths = methods if tag in fg_models else tuple(m for m in methods if m != "fg")
-            res = evaluate(sc, cfg=cfg, methods=meths, robot_ids=robots, model=with_target_walkable(model, sc, cfg),
+            res = evaluate(sc, cfg=cfg, methods=meths, robot_ids=robots, model=with_scene_walkable(model, sc, cfg=cfg),
                            cache_dir=args.out / "cache" / f"{slug}-{tag}")
             results[tag] = res.summary
         for tag, s in results.items():

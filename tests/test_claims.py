@@ -19,14 +19,9 @@ def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path, model=None) -> di
     cfg = load_config(None, {"evaluation.max_frames": 8, "imputation.hypotheses": 3})
     scene = load_scene(path, cfg=cfg.data)
     if model is not None:  # a pooled model brings no walkable prior: the target's own, as table_transfer
-        from dataclasses import replace
+        from socialfg.learning import with_scene_walkable
 
-        from socialfg.data import training_part
-        from socialfg.imputation import walkable_map
-
-        train = training_part(scene.trajectories, cfg.data)
-        model = replace(model, walkable=walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m,
-                                                     obstacles=scene.obstacles))
+        model = with_scene_walkable(model, scene, cfg=cfg)
     res = evaluate(scene, cfg=cfg, methods=methods, n_robots=2, cache_dir=tmp_path / "cache", model=model)
     return {m: v["mse"] for m, v in res.summary["methods"].items()}
 

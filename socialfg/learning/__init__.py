@@ -5,6 +5,8 @@ from socialfg.learning.model import (
                                      learn_model,
                                      learn_pooled_model,
                                      provenance,
+                                     with_scene_walkable,
 )
 
-__all__ = ["config_hash", "default_calibration", "learn_model", "learn_pooled_model", "provenance"]
+__all__ = ["config_hash", "default_calibration", "learn_model", "learn_pooled_model", "provenance",
+           "with_scene_walkable"]

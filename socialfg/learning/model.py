@@ -191,7 +191,8 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
     icfg = replace(cfg, imputation=replace(cfg.imputation, hypotheses=GATE_HYPOTHESES))
     dens, gain, robots = [], [], []
     walks = walks if walks else [model.walkable] * len(frames)
-    for (rid, obs), r, walk in zip(frames, rng.spawn(len(frames)), walks):
+    rngs = rng.spawn(len(frames) + 1)  # one per frame, the last for the gate's sign flips
+    for (rid, obs), r, walk in zip(frames, rngs, walks):
         robots.append(rid)
         grid = obs.blind.grid
         pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
@@ -202,7 +203,7 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
                                                          sigma_m=sigma)) for h in hyps])
         dens.append(detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m))
         gain.append(mse0 - mse1)
-    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots))
+    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots), rng=rngs[-1])
 
 
 def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.random.Generator,
@@ -277,3 +278,14 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     if cfg.imputation.calibrate and any(len(v) for v in vals):
         parts.append("gate on validation")
     return SocialModel(ties, calib, None, provenance=provenance(scenes, cfg=cfg, parts=parts))
+
+
+def with_scene_walkable(model: SocialModel, scene: Scene, *, cfg: Config) -> SocialModel:
+    """``model`` with ``scene``'s own walkable prior, learned from its training part: how a pooled
+    model (which carries none, :func:`learn_pooled_model`) is evaluated on a bundled recording.
+    Unchanged when ``imputation.use_walkable`` is off."""
+    if not cfg.imputation.use_walkable:
+        return model
+    train = training_part(scene.trajectories, cfg.data)
+    return replace(model, walkable=walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m,
+                                                obstacles=scene.obstacles))

@@ -38,7 +38,8 @@ def test_fit_gate_stays_closed_on_a_gain_that_is_only_noise():
     dens = rng.uniform(0.0, 0.1, 60)
     gain = rng.normal(0.0, 1.0, 60) + 0.05  # a tiny mean gain, far inside the noise
     assert fit_gate(dens, gain) == math.inf
-    assert fit_gate(dens, gain, confidence=0.5) < math.inf  # the total gain alone would open it somewhere
+    # the total gain alone would open it somewhere
+    assert fit_gate(dens, gain, confidence=0.5, familywise=False) < math.inf
 
 
 def test_fit_gate_counts_robots_not_frames():
@@ -46,8 +47,37 @@ def test_fit_gate_counts_robots_not_frames():
     dens = np.full(60, 0.2)
     gain = np.r_[np.full(40, 1.0), np.full(10, -1.0), np.full(10, -1.5)]  # robot 0 gains, 1 and 2 lose
     robots = np.r_[np.zeros(40), np.ones(10), np.full(10, 2)]
-    assert fit_gate(dens + np.linspace(0, 1e-3, 60), gain) < math.inf  # frames as independent: open
+    # frames as independent, each threshold on its own: open
+    assert fit_gate(dens + np.linspace(0, 1e-3, 60), gain, familywise=False) < math.inf
+    assert fit_gate(dens + np.linspace(0, 1e-3, 60), gain, robots, familywise=False) == math.inf
     assert fit_gate(dens + np.linspace(0, 1e-3, 60), gain, robots) == math.inf
+
+
+def _robots_frames(rng, n_robots, n_frames, robot_gain):
+    dens = rng.uniform(0.0, 0.3, n_robots * n_frames)
+    robots = np.repeat(np.arange(n_robots), n_frames)
+    return dens, robots, robot_gain[robots] + rng.normal(0.0, 1.0, len(dens))
+
+
+def test_familywise_gate_stays_closed_on_noise_that_opens_one_threshold_at_a_time():
+    """Six robots, no gain anywhere: over 200 draws, testing each of ~240 thresholds at 95 % opens
+    the gate far more often than 5 %; the min-p sign-flip test keeps it near 5 %."""
+    rng = np.random.default_rng(3)
+    opened = np.zeros(2)
+    for _ in range(200):
+        dens, robots, gain = _robots_frames(rng, 6, 40, np.zeros(6))
+        opened += [fit_gate(dens, gain, robots, familywise=False) < math.inf, fit_gate(dens, gain, robots) < math.inf]
+    per_threshold, familywise = opened / 200
+    assert per_threshold > 0.15 and familywise <= 0.08, (per_threshold, familywise)
+
+
+def test_familywise_gate_opens_on_a_gain_every_robot_shows():
+    """Six robots that all gain where the crowd is dense (density >= 0.1): the gate opens there."""
+    rng = np.random.default_rng(4)
+    dens = rng.uniform(0.0, 0.3, 240)
+    robots = np.repeat(np.arange(6), 40)
+    gain = np.where(dens >= 0.1, 1.0, -1.0) + rng.normal(0.0, 0.3, 240)
+    assert 0.09 < fit_gate(dens, gain, robots) <= 0.12
 
 
 def test_fit_gate_rejects_mismatched_input():
