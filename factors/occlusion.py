@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import RectBivariateSpline
 from scipy.ndimage import distance_transform_edt
 
-from socialfg.errors import InputError
+from socialfg.errors import InputError, ShapeError
 from socialfg.types import BlindSpotGrid
 
 logger = logging.getLogger(__name__)
@@ -46,17 +46,25 @@ class OcclusionSurface:
        boundary.
 
     Choice: beyond the padded grid :math:`d = 0` (unseen, no penalty); the padding makes the
-    spline 0 there already, so the penalty is continuous across the grid's edge.
+    spline 0 there already, so the penalty is continuous across the grid's edge. With a
+    ``walkable`` mask (the social model's walkable prior on this grid, beyond the paper) the target
+    region is the unseen cells that are also walkable: the refinement of a hypothesis must not carry
+    a virtual agent out of where people walk, which Algorithm 1's q already excludes.
 
     Attributes:
         x_range, y_range: (lo, hi) metres, world frame, box of the padded cell centres.
         cells_per_m: grid resolution.
     """
 
-    def __init__(self, blind: BlindSpotGrid) -> None:
+    def __init__(self, blind: BlindSpotGrid, walkable: NDArray | None = None) -> None:
         grid = blind.grid
         cpm = float(grid.cells_per_m)
         unseen = np.asarray(blind.p_unseen) >= UNSEEN_THRESHOLD
+        if walkable is not None:  # a hidden person stands where people walk: unseen *and* walkable
+            wmask = np.asarray(walkable, dtype=bool)
+            if wmask.shape != unseen.shape:
+                raise ShapeError(f"OcclusionSurface: walkable mask {wmask.shape} does not match the grid {unseen.shape}")
+            unseen = unseen & wmask
         padded = np.pad(unseen, PAD_CELLS, mode="constant", constant_values=True)
         dist = np.maximum(distance_transform_edt(~padded) - 0.5, 0.0) / cpm  # [iy, ix], metres
         h, w = padded.shape

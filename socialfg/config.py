@@ -222,13 +222,14 @@ class GraphConfig:
     tracker_ties: bool = True  # fg tracker: false = motion and detections only (ablation)
     fg_tracker: bool = True  # method fg: the factor-graph tracker's tracks; false = Vanilla-MOT's (ablation)
     refine: bool = True  # method fg: re-optimise each hypothesis in its graph; false = Alg. 1's samples (ablation)
+    refine_walkable: bool = True  # the refinement's occlusion factor pulls into unseen *walkable* cells; false = unseen only
 
     def __post_init__(self) -> None:
         if self.robust not in GRAPH_ROBUST_CHOICES:
             raise ConfigError(f"config key 'graph.robust': expected one of {GRAPH_ROBUST_CHOICES}, found {self.robust!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("robust", "smooth_tracks", "tracker_ties", "fg_tracker", "refine"):
+            if f.name in ("robust", "smooth_tracks", "tracker_ties", "fg_tracker", "refine", "refine_walkable"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"config key 'graph.{f.name}': expected a finite number, found {value!r}")

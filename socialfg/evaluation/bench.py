@@ -84,7 +84,7 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
                 occupancy_kde(np.concatenate([det.pos, h.pos]), obs.blind.grid, sigma_m=cfg.evaluation.kernel_sigma_m)
             d = time.perf_counter()
             refine_frame(obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
-                         r_max_m=cfg.ties.r_max_m, covariances=False)
+                         r_max_m=cfg.ties.r_max_m, covariances=False, walkable=wmask)
             e = time.perf_counter()
             pcf_impute(det, obs.blind, pcf_model, robot_pos=obs.robot_pos, cfg=cfg.pcf, r_nav_m=cfg.imputation.r_nav_m,
                        hypotheses=len(hyps), rng=r_imp, walkable=wmask, min_separation_m=cfg.imputation.min_separation_m)

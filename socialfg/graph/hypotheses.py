@@ -43,7 +43,7 @@ class RefinedFrame:
 def refine_frame(history: Sequence[Detections], strong: NDArray, labels: NDArray, hyps: Sequence[Hypothesis],
                  surfaces: TieSurfaces, blind: BlindSpotGrid, *, cfg: GraphConfig, r_max_m: float,
                  n_neighbours: int = 3, occlusion_sigma_m: float = 0.1,
-                 covariances: bool = True) -> RefinedFrame:
+                 covariances: bool = True, walkable: NDArray | None = None) -> RefinedFrame:
     """Graph 1 once, then graph 2 per hypothesis (module docstring).
 
     Args:
@@ -58,6 +58,8 @@ def refine_frame(history: Sequence[Detections], strong: NDArray, labels: NDArray
         n_neighbours: tie factors per agent.
         occlusion_sigma_m: occlusion factor sigma.
         covariances: compute the virtual agents' marginal covariances.
+        walkable: (H, W) bool walkable prior on ``blind``'s grid: the occlusion factor then pulls
+            virtual agents into unseen *walkable* cells (:class:`~socialfg.factors.OcclusionSurface`).
     Returns:
         the refined frame.
     """
@@ -72,7 +74,7 @@ def refine_frame(history: Sequence[Detections], strong: NDArray, labels: NDArray
         werr = float(res1.error)
     else:
         pos, vel, werr = np.array(now.pos).reshape(-1, 2), np.array(now.vel).reshape(-1, 2), 0.0
-    occ = OcclusionSurface(blind)
+    occ = OcclusionSurface(blind, walkable=walkable)
     out: list[Hypothesis] = []
     for h in hyps:
         if len(h) == 0:

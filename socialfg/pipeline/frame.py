@@ -68,8 +68,10 @@ def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surface
     comm, occ, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng)
     t1 = time.perf_counter()
     if cfg.graph.refine:
+        wmask = (walkable_on_grid(model.walkable, obs.blind.grid)
+                 if model.walkable is not None and cfg.graph.refine_walkable else None)
         ref = refine_frame(fobs.history, fobs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
-                           r_max_m=cfg.ties.r_max_m, covariances=covariances)
+                           r_max_m=cfg.ties.r_max_m, covariances=covariances, walkable=wmask)
     else:
         ref = RefinedFrame(fobs.detections.pos, fobs.detections.vel, list(hyps), 0.0)
     return ref, occ, {"fg_imputation": 1e3 * (t1 - t0), "graph": 1e3 * (time.perf_counter() - t1)}

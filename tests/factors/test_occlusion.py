@@ -88,3 +88,20 @@ def test_optimiser_pushes_a_virtual_agent_into_the_blind_spot(surface):
 def test_rejects_bad_sigma(surface):
     with pytest.raises(InputError):
         make_occlusion_factor(surface, U(0), sigma_m=0.0)
+
+
+def test_walkable_mask_moves_the_target_region_to_unseen_walkable_cells():
+    """With a walkable mask the unseen half plane counts only where people walk (y < 5 m): an
+    unseen but non-walkable point is as far as the nearest unseen walkable cell; the factor's
+    Jacobian still matches central differences there."""
+    blind = _half_plane_blind()
+    walk = blind.grid.centers()[..., 1] < 5.0
+    s = OcclusionSurface(blind, walkable=walk)
+    assert s.distance(np.array([8.0, 2.0])) == pytest.approx(0.0, abs=1e-6)  # unseen and walkable
+    assert s.distance(np.array([8.0, 7.0])) == pytest.approx(2.0, abs=0.1)  # unseen, 2 m from walkable
+    u = np.array([7.0, 6.3])
+    r, j = occlusion_residual(s, u)
+    num = central_difference(lambda p: occlusion_residual(s, p)[0], u)
+    np.testing.assert_allclose(j, num, rtol=1e-4, atol=1e-5)
+    with pytest.raises(Exception, match="walkable mask"):
+        OcclusionSurface(blind, walkable=walk[:10])
