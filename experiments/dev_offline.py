@@ -3,7 +3,7 @@
 Two steps, so the smoother can be tuned without re-running the detector:
 
 1. ``cache``: per dataset, learn the ties on the training split, draw robots (seeded) eligible in
-   the chosen split (``train``: the first 70 % of frames, for tuning; ``test``: the last 30 %,
+   the chosen split (``train``: the training part, first 55 % of frames, for tuning; ``test``: the last 30 %,
    looked at once for the report), run ``robot_frames`` on that split's trajectories with the fg
    tracker beside Vanilla-MOT, and store per frame the raw detections, the blind-spot grid, the
    fg and Vanilla-MOT tracks and the ground truth (scoring only) in one ``.npz`` per robot;

@@ -1,7 +1,8 @@
 """Paper Fig. Pred-results-MSE, extended: occupancy MSE per robot trajectory sorted by crowd density.
 
-For HERMES (every bundled run) and ETH (seq_eth, seq_hotel): learn on the first 70 %, draw robots in
-the last 30 % (seeded), and score on the same robots and frames:
+For HERMES (every bundled run) and ETH (seq_eth, seq_hotel): learn on the first 55 %, fit the gate
+on 55-70 % (the protocol's validation part), draw robots in the last 30 % (seeded), and score on
+the same robots and frames:
 
 - ``vanilla`` (Vanilla-MOT's tracks), ``pcf`` (pair-correlation synthesis), ``ties`` (Alg. 1 with
   the imputation gate, the default) and ``fg`` (factor-graph tracker + refined hypotheses);

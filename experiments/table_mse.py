@@ -1,6 +1,7 @@
 """README table: vanilla vs ties occupancy MSE (paper Fig. Pred-results-MSE) per bundled dataset.
 
-Runs ``socialfg.evaluation.runner.evaluate`` (learn on the first 70 %, robots from the last 30 %)
+Runs ``socialfg.evaluation.runner.evaluate`` (learn on the first 55 %, gate on 55-70 %, robots
+from the last 30 %)
 for every bundled dataset and writes one summary per dataset and a
 markdown table. Two ablations per dataset on the same robots: "no ties" (``imputation.tie_evidence =
 false``: q calibrated on the cell's context features alone) and "tie product only"

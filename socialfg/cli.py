@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("demo", formatter_class=_Formatter, help="run the whole pipeline on bundled HERMES data",
-                       description="Learn ties on the first 70 % of a bundled HERMES corridor run, replace a few "
+                       description="Learn ties on the first 55 % of a bundled HERMES corridor run (gate on the next 15 %), replace a few "
                                    "test-split pedestrians by a robot, and write a report to --out.")
     p.add_argument("--data", type=Path, default=DEMO_DATA, help="trajectory file")
     p.add_argument("--format", default="auto", help=argparse.SUPPRESS)
