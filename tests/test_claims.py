@@ -1,4 +1,5 @@
-"""The README's headline claims, at a small size (2 test robots x 8 frames per recording, seed 0,
+"""The README's headline claims, at a small size (2 test robots x 8 frames per recording unless
+said, seed 0,
 the default protocol: train 55 %, gate on validation 55-70 %, test 70-100 %):
 a benchmark that fails when one stops holding. The README tables are the full-size runs."""
 from __future__ import annotations
@@ -15,19 +16,23 @@ RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
 pytestmark = pytest.mark.slow
 
 
-def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path, model=None) -> dict[str, float]:
-    cfg = load_config(None, {"evaluation.max_frames": 8, "imputation.hypotheses": 3})
+def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path, model=None, *, robots: int = 2, frames: int = 8,
+         hypotheses: int = 3) -> dict[str, float]:
+    cfg = load_config(None, {"evaluation.max_frames": frames, "imputation.hypotheses": hypotheses})
     scene = load_scene(path, cfg=cfg.data)
     if model is not None:  # a pooled model brings no walkable prior: the target's own, as table_transfer
         from socialfg.learning import with_scene_walkable
 
         model = with_scene_walkable(model, scene, cfg=cfg)
-    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=2, cache_dir=tmp_path / "cache", model=model)
+    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=robots, cache_dir=tmp_path / "cache", model=model)
     return {m: v["mse"] for m, v in res.summary["methods"].items()}
 
 
 def test_dense_hermes_fg_beats_ties_beats_vanilla(tmp_path):
-    mse = _mse(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt", ("vanilla", "ties", "fg"), tmp_path)
+    """At the size of the README's transfer table (5 robots x 15 frames, H = 5; its "own" row):
+    with 2 robots x 8 frames the fg-ties gap (0.207 vs 0.269 there) is inside the noise."""
+    mse = _mse(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt", ("vanilla", "ties", "fg"), tmp_path,
+               robots=5, frames=15, hypotheses=5)
     assert mse["fg"] < mse["ties"] < mse["vanilla"], mse
 
 
