@@ -47,7 +47,9 @@ def test_sparse_hermes_ties_never_worse_than_vanilla(tmp_path):
 
 
 def test_default_model_never_worse_than_vanilla_on_a_sparse_run(tmp_path):
-    """The model shipped with the package (smooth --bag's) on the sparse uo-050 and bo-075 runs."""
+    """The model shipped with the package (smooth --bag's) on the sparse uo-050 and bo-075 runs.
+    Not on bo-360-050-050, where it loses (1.36 x vanilla in results/transfer; docs/choices.md,
+    known weak spots): this guards what the README claims, and the README states that loss."""
     from socialfg.api import load_model
 
     for run in ("Corridor-1D/uo-050-180-180.txt", "Corridor-2D/bo-360-075-075.txt"):
