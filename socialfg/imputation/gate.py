@@ -70,7 +70,7 @@ def fit_gate(density: NDArray, gain: NDArray, groups: NDArray | None = None, *,
         gain: (F,) MSE of the detections alone minus MSE with imputation, same frames.
         groups: (F,) the simulated robot of each frame (None: every frame its own group).
         confidence: of the one-sided lower bound (0.5 = the total gain alone decides).
-        familywise: also require the max-t sign-flip test (above).
+        familywise: also require the min-p sign-flip test (above).
         rng: draws the flip patterns when there are more than :data:`MAX_EXACT_GROUPS` robots
             (None: ``default_rng(0)``, deterministic).
     Returns:
@@ -107,7 +107,7 @@ def fit_gate(density: NDArray, gain: NDArray, groups: NDArray | None = None, *,
     ok = last & (lower > 0) & (n >= 2) & (total > 0)
     if ok.any() and familywise:
         cand = last & (n >= 2)
-        ok &= _passes_max_t(per_group, n, cand, confidence=confidence, rng=rng)
+        ok &= _passes_min_p(per_group, n, cand, confidence=confidence, rng=rng)
     if not ok.any():
         return math.inf
     best = int(np.flatnonzero(ok)[np.argmax(total[ok])])
@@ -130,7 +130,7 @@ def _t_stat(sums: NDArray, n: NDArray, sumsq: NDArray) -> NDArray:
         return np.where(se > 0, mean / np.where(se > 0, se, 1.0), np.where(mean > 0, np.inf, -np.inf))
 
 
-def _passes_max_t(per_group: NDArray, n: NDArray, cand: NDArray, *, confidence: float,
+def _passes_min_p(per_group: NDArray, n: NDArray, cand: NDArray, *, confidence: float,
                   rng: np.random.Generator | None) -> NDArray:
     """(T,) bool: thresholds whose one-sided Student p-value is below the ``1 - confidence``
     quantile of min-p over sign flips (min-p rather than max-t: thresholds with few robots have

@@ -206,6 +206,14 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
     return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots), rng=rngs[-1])
 
 
+def _scene_walkable(train: Trajectories, scene: Scene, cfg: Config) -> WalkableMap | None:
+    """The walkable prior of ``scene`` from its training part ``train`` (None when
+    ``imputation.use_walkable`` is off)."""
+    if not cfg.imputation.use_walkable:
+        return None
+    return walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
+
+
 def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.random.Generator,
                 progress: Progress = _no_progress, pcf: bool = False,
                 validation: Trajectories | None = None) -> SocialModel:
@@ -213,18 +221,18 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     target) from the training split ``train`` of ``scene`` only; with a non-empty ``validation``
     part (:func:`socialfg.data.validation_part`) the gate is fitted on simulated robots there."""
     ties = learn_tie_model(train, cfg=cfg.ties)
-    walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
-            if cfg.imputation.use_walkable else None)
+    walk = _scene_walkable(train, scene, cfg)
+    held_out = validation is not None and len(validation) > 0
     calib = default_calibration(cfg)
     if cfg.imputation.calibrate:
-        r_cal, r_val = rng.spawn(2) if validation is not None and len(validation) else (rng, None)
+        r_cal, r_val = rng.spawn(2) if held_out else (rng, None)
         data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress)
         held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress)
-                if r_val is not None else None)
+                if held_out else None)
         calib = _fit(data, ties, walk, cfg=cfg, rng=data.rng, held_out=held)
     pcf_model = _learn_pcf(train, scene, cfg) if pcf else None
     parts = ["ties", "walkable" if walk is not None else "", "calibration" if cfg.imputation.calibrate else "",
-             "gate on validation" if cfg.imputation.calibrate and validation is not None and len(validation) else "",
+             "gate on validation" if cfg.imputation.calibrate and held_out else "",
              "pcf" if pcf else ""]
     return SocialModel(ties, calib, walk, pcf=pcf_model,
                        provenance=provenance([scene], cfg=cfg, parts=[p for p in parts if p]))
@@ -262,8 +270,7 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
         data = _CalibrationData([], [], [], None, [])
         held = _CalibrationData([], [], [], None, [])
         for i, (scene, train, val, r) in enumerate(zip(scenes, trains, vals, r_cal.spawn(len(scenes)))):
-            walk = (walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m, obstacles=scene.obstacles)
-                    if cfg.imputation.use_walkable else None)
+            walk = _scene_walkable(train, scene, cfg)
             r_train, r_val = r.spawn(2) if len(val) else (r, None)
             parts_ = [(data, train, r_train)] + ([(held, val, r_val)] if r_val is not None else [])
             for into, part, rp in parts_:
@@ -284,8 +291,5 @@ def with_scene_walkable(model: SocialModel, scene: Scene, *, cfg: Config) -> Soc
     """``model`` with ``scene``'s own walkable prior, learned from its training part: how a pooled
     model (which carries none, :func:`learn_pooled_model`) is evaluated on a bundled recording.
     Unchanged when ``imputation.use_walkable`` is off."""
-    if not cfg.imputation.use_walkable:
-        return model
-    train = training_part(scene.trajectories, cfg.data)
-    return replace(model, walkable=walkable_map(train.pos, dilate_m=cfg.imputation.walkable_dilate_m,
-                                                obstacles=scene.obstacles))
+    walk = _scene_walkable(training_part(scene.trajectories, cfg.data), scene, cfg)
+    return model if walk is None else replace(model, walkable=walk)

@@ -25,21 +25,27 @@ def tie_lookup(ties, cfg: Config) -> TieLookup:
 
 
 def impute_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, *, cfg: Config,
-                 rng: np.random.Generator, gate: bool | None = None):
+                 rng: np.random.Generator, gate: bool | None = None, walkable=None):
     """Alg. 1 lines 2-4 and the sampling at one frame: communities, territories, q and H hypotheses.
 
     The imputation gate (``cfg.imputation.gate``, or ``gate`` if given) closed at this frame gives
-    H empty hypotheses (the detections alone).
+    H empty hypotheses (the detections alone). ``walkable``: the model's walkable prior already
+    read on ``obs.blind.grid`` (:func:`walkable_mask`; None: read here).
 
     Returns:
         (communities, occupancy q before any virtual agent, hypotheses).
     """
     det = obs.detections
     comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-    wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
+    wmask = walkable if walkable is not None else walkable_mask(model, obs)
     occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
                        cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
     return comm, occ, hyps
+
+
+def walkable_mask(model: SocialModel, obs: PerceivedFrame):
+    """(H, W) bool: the model's walkable prior on the frame's grid, or None without one."""
+    return walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
 
 
 def with_belief(obs: PerceivedFrame, tracker: str) -> PerceivedFrame:
@@ -65,13 +71,13 @@ def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surface
 
     t0 = time.perf_counter()
     fobs = with_belief(obs, tracker)
-    comm, occ, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng)
+    wmask = walkable_mask(model, obs)
+    comm, occ, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng, walkable=wmask)
     t1 = time.perf_counter()
     if cfg.graph.refine:
-        wmask = (walkable_on_grid(model.walkable, obs.blind.grid)
-                 if model.walkable is not None and cfg.graph.refine_walkable else None)
         ref = refine_frame(fobs.history, fobs.strong, comm.labels, hyps, surfaces, obs.blind, cfg=cfg.graph,
-                           r_max_m=cfg.ties.r_max_m, covariances=covariances, walkable=wmask)
+                           r_max_m=cfg.ties.r_max_m, covariances=covariances,
+                           walkable=wmask if cfg.graph.refine_walkable else None)
     else:
         ref = RefinedFrame(fobs.detections.pos, fobs.detections.vel, list(hyps), 0.0)
     return ref, occ, {"fg_imputation": 1e3 * (t1 - t0), "graph": 1e3 * (time.perf_counter() - t1)}
