@@ -35,18 +35,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--datasets", type=str, default=None, help="comma-separated names (default: all bundled)")
     ap.add_argument("--out", type=Path, default=Path("results/perception"))
     ap.add_argument("--quick", action="store_true", help="2 robots, 8 frames")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config override, e.g. evaluation.split=validation (repeatable; for tuning runs)")
+    ap.add_argument("--detectors", type=str, default=",".join(DETECTORS))
     args = ap.parse_args(argv)
+    extra = {}
+    for kv in args.set:
+        k, _, v = kv.partition("=")
+        try:
+            extra[k] = json.loads(v)
+        except json.JSONDecodeError:
+            extra[k] = v
     robots, frames = (2, 8) if args.quick else (args.robots, args.max_frames)
     names = args.datasets.split(",") if args.datasets else list(DATASETS)
     rows = []
     for name in names:
         scene = load_scene(DATASETS[name])
         slug = name.replace(" ", "_")
-        for det in DETECTORS:
+        for det in (d for d in args.detectors.split(",") if d):
             # 1. Same robots for both detectors (same seed); noise and dropouts on, as in training.
             cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": frames,
                                             "detection.detector": det, "sensing.range_noise_std_m": 0.01,
-                                            "sensing.dropout_prob": 0.01})
+                                            "sensing.dropout_prob": 0.01, **extra})
             res = evaluate(scene, cfg=cfg, methods=("vanilla",), n_robots=robots,
                            cache_dir=args.out / "cache" / f"{slug}-{det}")
             s = res.summary

@@ -10,7 +10,8 @@ so they see identical input:
 - ``fg``: the factor-graph tracker (``socialfg.graph.tracker.GraphTracker``).
 
 Scores: MOTA, MOTP, IDF1, ID switches against every person within the LiDAR range (hidden ones
-included) and against the visible ones. Runtime: about 1 minute per robot on one core.
+included) and against the visible ones. Runtime: about 1 minute per robot on one core. Tuning runs score validation robots
+(``--set evaluation.split=validation``; the table itself the test part).
 
     python experiments/table_tracking.py --out results/tracking
 """
@@ -58,7 +59,8 @@ def make_trackers(cfg, surfaces: TieSurfaces, names) -> dict:
 def run_dataset(path: Path, *, cfg, robots: int, max_frames: int, names) -> dict:
     # 1. Load, split, learn the ties on the training split.
     scene = load_scene(path, cfg=cfg.data)
-    train, test = training_part(scene.trajectories, cfg.data), evaluation_part(scene.trajectories, cfg.data)
+    train = training_part(scene.trajectories, cfg.data)
+    test = evaluation_part(scene.trajectories, cfg.data, cfg.evaluation.split)  # validation when tuning
     surfaces = TieSurfaces.from_model(learn_tie_model(train, cfg=cfg.ties))
     root = np.random.default_rng(cfg.seed)
     _, r_robots, r_eval = root.spawn(3)

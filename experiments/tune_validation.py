@@ -1,9 +1,10 @@
 """Tuning runs that never touch the test part (issue 11): ``ties`` / ``vanilla`` and hidden-person
 recall / precision for config overrides, on the validation part or on a nested split.
 
-``--nested`` (default): everything inside the first 70 % of each recording. ``data.train_fraction``
-becomes 0.55, so the model learns on 0-40 %, fits its gate on 40-55 % and robots are scored on
-55-70 %, the protocol's validation part; use it to judge anything the gate itself depends on.
+``--nested`` (default): everything inside the first 70 % of each recording: the table is cut
+there (``socialfg.data.nested_tuning_split``; the test part is never read), the model learns on
+0-40 %, fits its gate on 40-55 % and robots are scored on 55-70 %, the protocol's validation part;
+use it to judge anything the gate itself depends on.
 ``--no-nested``: the protocol as shipped, robots of the validation part (``evaluation.split =
 validation``; the gate was fitted on that part too, with other simulated robots, so it flatters
 the gate). One JSON line per recording and override set:
@@ -14,13 +15,14 @@ the gate). One JSON line per recording and override set:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
 from socialfg.config import load_config
-from socialfg.data import load_scene
+from socialfg.data import load_scene, nested_tuning_split
 from socialfg.evaluation.runner import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -32,6 +34,17 @@ def _value(text: str):
         return json.loads(text)
     except json.JSONDecodeError:
         return text
+
+
+def _scene_and_config(path, cfg, nested: bool):
+    """The scene and config a run evaluates: as loaded, or cut to the train + validation range with
+    the nested fractions. HERMES walls are measured on the protocol's training part (0-55 %), never
+    on the test part."""
+    scene = load_scene(path, cfg=cfg.data)
+    if not nested:
+        return scene, cfg
+    head, data = nested_tuning_split(scene.trajectories, cfg.data)
+    return dataclasses.replace(scene, trajectories=head), dataclasses.replace(cfg, data=data)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,7 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=None)
     args = ap.parse_args(argv)
     over = {"evaluation.max_frames": args.max_frames, "imputation.hypotheses": args.hypotheses}
-    over.update({"data.train_fraction": 0.55} if args.nested else {"evaluation.split": "validation"})
+    if not args.nested:
+        over["evaluation.split"] = "validation"
     for kv in args.set:
         key, _, val = kv.partition("=")
         over[key] = _value(val)
@@ -54,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     methods = tuple(m.strip() for m in args.methods.split(","))
     for name in (n.strip() for n in args.datasets.split(",")):
         t0 = time.time()
-        res = evaluate(load_scene(DATASETS[name], cfg=cfg.data), cfg=cfg, n_robots=args.robots, methods=methods)
+        scene, run_cfg = _scene_and_config(DATASETS[name], cfg, args.nested)
+        res = evaluate(scene, cfg=run_cfg, n_robots=args.robots, methods=methods)
         m = res.summary["methods"]
         row = {"dataset": name, "set": args.set, "nested": args.nested,
                "gate": res.summary["model"]["calibration"]["gate_min_density"]}

@@ -106,6 +106,18 @@ class OcclusionSurface:
         grad = np.array([float(self._spline_dx(x, y, grid=False)), float(self._spline_dy(x, y, grid=False))])
         return float(self._spline.ev(x, y)), grad
 
+    def distances_and_gradients(self, u: NDArray) -> tuple[NDArray, NDArray]:
+        """Vectorised :meth:`distance_and_gradient`: (m,) d and (m, 2) gradients at (m, 2) world points."""
+        p = np.asarray(u, dtype=np.float64).reshape(-1, 2)
+        d, g = np.zeros(len(p)), np.zeros((len(p), 2))
+        inside = self._inside(p[:, 0], p[:, 1])
+        if inside.any():
+            x, y = p[inside, 0], p[inside, 1]
+            d[inside] = self._spline.ev(x, y)
+            g[inside, 0] = self._spline_dx(x, y, grid=False)
+            g[inside, 1] = self._spline_dy(x, y, grid=False)
+        return d, g
+
 
 def occlusion_residual(surface: OcclusionSurface, u: NDArray, *, sigma_m: float = 1.0
                        ) -> tuple[NDArray, NDArray]:

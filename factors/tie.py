@@ -208,6 +208,21 @@ class TieSurface:
             gy -= float(self._spline_dy(x, y, grid=False))
         return e, np.array([gx, gy])
 
+    def nll_and_gradients(self, delta: NDArray) -> tuple[NDArray, NDArray]:
+        r"""Vectorised :meth:`nll_and_gradient`: (m,) :math:`e` and (m, 2) gradients at (m, 2) points
+        (the batched linearisation of :mod:`socialfg.graph.batched`)."""
+        d = np.asarray(delta, dtype=np.float64).reshape(-1, 2)
+        x, y = d[:, 0], d[:, 1]
+        e = self.c0 - self._log_f0 + (x * x + y * y) * self._inv_two_sig2
+        g = 2.0 * self._inv_two_sig2 * d
+        inside = (np.abs(x) < self.half_width_m) & (np.abs(y) < self.half_width_m)
+        if inside.any():
+            xi, yi = x[inside], y[inside]
+            e[inside] -= self._spline.ev(xi, yi)
+            g[inside, 0] -= self._spline_dx(xi, yi, grid=False)
+            g[inside, 1] -= self._spline_dy(xi, yi, grid=False)
+        return e, g
+
 
 def tie_residual(surface: TieSurface, xi: NDArray, vi: NDArray, xj: NDArray, *,
                  offset: float = SQRT_OFFSET) -> tuple[NDArray, NDArray, NDArray, NDArray]:
@@ -234,6 +249,47 @@ def tie_residual(surface: TieSurface, xi: NDArray, vi: NDArray, xj: NDArray, *,
     r = math.sqrt(2.0 * (max(e, 0.0) + offset))
     gr = (g / r)[None, :]
     return np.array([r]), gr @ d_xi, gr @ d_vi, gr @ d_xj
+
+
+def agent_frame_ties(xi: NDArray, vi: NDArray, xj: NDArray, *, eps_mps: float = HEADING_EPS_MPS
+                     ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Vectorised :func:`agent_frame_tie` over m pairs: (m, 2) inputs; returns delta (m, 2) and
+    the Jacobians d delta / d xi, d vi, d xj, each (m, 2, 2)."""
+    dx = xj[:, 0] - xi[:, 0]
+    dy = xj[:, 1] - xi[:, 1]
+    vx, vy = vi[:, 0], vi[:, 1]
+    n2 = vx * vx + vy * vy + eps_mps * eps_mps
+    n = np.sqrt(n2)
+    c, s = vx / n, vy / n
+    delta = np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
+    d_xj = np.stack([np.stack([c, s], axis=1), np.stack([-s, c], axis=1)], axis=1)
+    n3 = n2 * n
+    dc = np.stack([1.0 / n - vx * vx / n3, -vx * vy / n3], axis=1)
+    ds = np.stack([-vx * vy / n3, 1.0 / n - vy * vy / n3], axis=1)
+    d_vi = np.stack([dx[:, None] * dc + dy[:, None] * ds, -dx[:, None] * ds + dy[:, None] * dc], axis=1)
+    return delta, -d_xj, d_vi, d_xj
+
+
+def tie_residuals(surface: TieSurface, xi: NDArray, vi: NDArray, xj: NDArray, *,
+                  offset: float = SQRT_OFFSET) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Vectorised :func:`tie_residual` over m factors of one surface: (m, 2) inputs; returns r
+    (m,) and the Jacobians dr / d xi, d vi, d xj, each (m, 2). The batched linearisation
+    (:mod:`socialfg.graph.batched`) uses it; a test holds it to the scalar reference."""
+    delta, d_xi, d_vi, d_xj = agent_frame_ties(xi, vi, xj, eps_mps=surface.eps_mps)
+    e, g = surface.nll_and_gradients(delta)
+    r = np.sqrt(2.0 * (np.maximum(e, 0.0) + offset))
+    gr = g / r[:, None]
+    return r, np.einsum("ma,mab->mb", gr, d_xi), np.einsum("ma,mab->mb", gr, d_vi), np.einsum("ma,mab->mb", gr, d_xj)
+
+
+def tie_residual_values(surface: TieSurface, xi: NDArray, vi: NDArray, xj: NDArray, *,
+                        offset: float = SQRT_OFFSET) -> NDArray:
+    """(m,) residuals of :func:`tie_residuals` without the Jacobians (the error of a trial step)."""
+    dx, dy = xj[:, 0] - xi[:, 0], xj[:, 1] - xi[:, 1]
+    n = np.sqrt(vi[:, 0] ** 2 + vi[:, 1] ** 2 + surface.eps_mps**2)
+    c, s = vi[:, 0] / n, vi[:, 1] / n
+    e = surface.nll(np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1))
+    return np.sqrt(2.0 * (np.maximum(e, 0.0) + offset))
 
 
 def _tie_error(surface: TieSurface, offset: float, this: gtsam.CustomFactor, values: gtsam.Values,

@@ -223,13 +223,16 @@ class GraphConfig:
     fg_tracker: bool = True  # method fg: the factor-graph tracker's tracks; false = Vanilla-MOT's (ablation)
     refine: bool = True  # method fg: re-optimise each hypothesis in its graph; false = Alg. 1's samples (ablation)
     refine_walkable: bool = True  # the refinement's occlusion factor pulls into unseen *walkable* cells; false = unseen only
+    backend: str = "batched"  # "batched": graphs linearised in numpy (fast); "gtsam": CustomFactors + GTSAM (reference)
 
     def __post_init__(self) -> None:
+        if self.backend not in ("batched", "gtsam"):
+            raise ConfigError(f"config key 'graph.backend': expected 'batched' or 'gtsam', found {self.backend!r}")
         if self.robust not in GRAPH_ROBUST_CHOICES:
             raise ConfigError(f"config key 'graph.robust': expected one of {GRAPH_ROBUST_CHOICES}, found {self.robust!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("robust", "smooth_tracks", "tracker_ties", "fg_tracker", "refine", "refine_walkable"):
+            if f.name in ("robust", "smooth_tracks", "tracker_ties", "fg_tracker", "refine", "refine_walkable", "backend"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"config key 'graph.{f.name}': expected a finite number, found {value!r}")
@@ -344,6 +347,7 @@ _CHOICES = {
     "tracking.gate": ("mahalanobis", "distance"),
     "imputation.calibration_target": ("kernel", "disk"),
     "graph.robust": GRAPH_ROBUST_CHOICES,
+    "graph.backend": ("batched", "gtsam"),
 }
 _POSITIVE = {
     "sensing.n_rays", "sensing.fov_deg", "sensing.range_max_m", "sensing.leg_radius_m",

@@ -90,3 +90,29 @@ def eligible_agents(traj: Trajectories, *, min_duration_s: float):
     ids = np.unique(traj.agent_id)
     dur = np.array([np.ptp(traj.t[traj.agent_id == i]) for i in ids]) if len(ids) else np.zeros(0)
     return ids[dur >= min_duration_s]
+
+
+def nested_tuning_split(traj: Trajectories, cfg):
+    """The table and data config of a *nested* tuning run: the protocol repeated inside the
+    train + validation range, so that nothing of the test part is ever read (``cfg``: a
+    ``DataConfig``).
+
+    With train ``t`` and validation ``v`` (0.7 and 0.15 by default) the table is cut to the frames
+    before ``t`` of the span, and inside it learning sees ``[0, t - 2v)``, the gate is fitted on
+    ``[t - 2v, t - v)`` and robots are scored on ``[t - v, t)``: 0-40 / 40-55 / 55-70 % of the
+    recording. Choice: the nested split exists to judge what the gate itself depends on without
+    scoring the frames the shipped gate was fitted on, and without touching the test part.
+
+    Returns:
+        (cropped table, DataConfig whose fractions are of the cropped span).
+    Raises:
+        InputError: ``v`` is 0, or ``t - 2v <= 0``.
+    """
+    import dataclasses
+
+    t, v = cfg.train_fraction, cfg.validation_fraction
+    if not (v > 0.0 and t - 2.0 * v > 0.0):
+        raise InputError(f"nested tuning needs 0 < 2 * data.validation_fraction < data.train_fraction, found "
+                         f"data.validation_fraction = {v}, data.train_fraction = {t}")
+    head, _ = temporal_split(traj, t)
+    return head, dataclasses.replace(cfg, train_fraction=(t - v) / t, validation_fraction=v / t)

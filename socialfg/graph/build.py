@@ -27,9 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import GraphConfig
-from socialfg.factors import OcclusionSurface, TieSurface, make_occlusion_factor, make_tie_factor
+from socialfg.factors import OcclusionSurface, TieSurface
 from socialfg.graph.keys import u_key, v_key, x_key
-from socialfg.graph.noise import detection_noise, motion_psd
+from socialfg.graph.problem import OcclusionFactors, Point2Priors, Problem, TieFactors, Variables, WnoaMotions
 from socialfg.types import Detections, TieModel
 
 VELOCITY_PRIOR_SIGMA_MPS = 0.5  # weak prior on each slot's velocity from the tracker
@@ -65,10 +65,20 @@ def nearest_neighbours(pos: NDArray, query: NDArray, *, k: int, r_max_m: float,
     return [o[d[i, o] <= r_max_m] for i, o in enumerate(order)]
 
 
-def track_window_graph(history: Sequence[Detections], strong: NDArray, surfaces: TieSurfaces, *,
-                       cfg: GraphConfig, n_neighbours: int, r_max_m: float,
-                       tie_sigma: float = 1.0) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
-    """The sliding-window graph of the tracked people (module docstring, graph 1).
+def _tie_sets(xi: NDArray, vi: NDArray, xj: NDArray, is_strong: NDArray, surfaces: TieSurfaces,
+              sigma: float) -> list[TieFactors]:
+    """Tie factors split by kind (one set per cost surface)."""
+    out = []
+    for kind in (True, False):
+        sel = np.asarray(is_strong, dtype=bool) == kind
+        if sel.any():
+            out.append(TieFactors(np.asarray(xi)[sel], np.asarray(vi)[sel], np.asarray(xj)[sel], surfaces.of(kind), sigma))
+    return out
+
+
+def track_window_problem(history: Sequence[Detections], strong: NDArray, surfaces: TieSurfaces, *,
+                         cfg: GraphConfig, n_neighbours: int, r_max_m: float, tie_sigma: float = 1.0) -> Problem:
+    """The sliding-window graph of the tracked people (module docstring, graph 1), as arrays.
 
     Args:
         history: the robot's believed agents per slot, oldest first; the last is the current slot.
@@ -80,42 +90,51 @@ def track_window_graph(history: Sequence[Detections], strong: NDArray, surfaces:
         r_max_m: the tie radius.
         tie_sigma: temperature of the tie factors.
     Returns:
-        the graph and its initial values (the track estimates).
+        the :class:`~socialfg.graph.problem.Problem`; its initial values are the track estimates.
     """
-    graph = gtsam.NonlinearFactorGraph()
-    values = gtsam.Values()
-    det_noise = detection_noise(cfg)
-    vel_noise = gtsam.noiseModel.Isotropic.Sigma(2, VELOCITY_PRIOR_SIGMA_MPS)
-    psd = motion_psd(cfg)
-    last: dict[int, tuple[int, float]] = {}
+    reg = Variables()
+    xs, vs, ps, vels = [], [], [], []
+    x1, v1, x2, v2, t1, t2 = [], [], [], [], [], []
+    last: dict[int, tuple[int, float, int, int]] = {}
     for k, det in enumerate(history):
         for a, p, v in zip(det.track_id.tolist(), det.pos, det.vel):
-            xk, vk = x_key(a, k), v_key(a, k)
-            values.insert(xk, gtsam.Point2(*p))
-            values.insert(vk, gtsam.Point2(*v))
-            graph.add(gtsam.PriorFactorPoint2(xk, gtsam.Point2(*p), det_noise))
-            graph.add(gtsam.PriorFactorPoint2(vk, gtsam.Point2(*v), vel_noise))
+            xi, vi = reg.add(x_key(a, k), p), reg.add(v_key(a, k), v)
+            xs.append(xi), vs.append(vi), ps.append(p), vels.append(v)
             prev = last.get(a)
             if prev is not None and prev[0] == k - 1 and det.t > prev[1]:
-                graph.add(gtsam.WnoaMotionFactorPoint2(gtsam.StateData(x_key(a, k - 1), v_key(a, k - 1), prev[1]),
-                                                       gtsam.StateData(xk, vk, det.t), psd))
-            last[a] = (k, det.t)
+                x1.append(prev[2]), v1.append(prev[3]), x2.append(xi), v2.append(vi), t1.append(prev[1]), t2.append(det.t)
+            last[a] = (k, det.t, xi, vi)
+    i64 = lambda a: np.asarray(a, dtype=np.int64)  # noqa: E731
+    factors = [Point2Priors(i64(xs), np.asarray(ps, dtype=np.float64).reshape(-1, 2), cfg.detection_sigma_m,
+                            cfg.robust, cfg.robust_k),
+               Point2Priors(i64(vs), np.asarray(vels, dtype=np.float64).reshape(-1, 2), VELOCITY_PRIOR_SIGMA_MPS)]
+    if x1:
+        factors.append(WnoaMotions(i64(x1), i64(v1), i64(x2), i64(v2), np.array(t1), np.array(t2), cfg.motion_qc))
     now = history[-1]
     kk = len(history) - 1
     ids = now.track_id.tolist()
+    ti, tv, tj, ts = [], [], [], []
     for i, nb in enumerate(nearest_neighbours(now.pos, now.pos, k=n_neighbours, r_max_m=r_max_m, exclude_self=True)):
         for j in nb.tolist():
-            graph.add(make_tie_factor(surfaces.of(bool(strong[i, j])), x_key(ids[i], kk), v_key(ids[i], kk),
-                                      x_key(ids[j], kk), sigma=tie_sigma))
-    return graph, values
+            ti.append(reg.index(x_key(ids[i], kk))), tv.append(reg.index(v_key(ids[i], kk)))
+            tj.append(reg.index(x_key(ids[j], kk))), ts.append(bool(strong[i, j]))
+    factors += _tie_sets(i64(ti), i64(tv), i64(tj), np.array(ts, dtype=bool), surfaces, tie_sigma)
+    return reg.problem(factors)
 
 
-def virtual_graph(agent_id: NDArray, agent_pos: NDArray, agent_vel: NDArray, agent_label: NDArray,
-                  virtual_pos: NDArray, virtual_comm: NDArray, surfaces: TieSurfaces,
-                  occlusion: OcclusionSurface | None, *, n_neighbours: int, r_max_m: float,
-                  occlusion_sigma_m: float, tie_sigma: float = 1.0, slot: int = 0
-                  ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, list[int]]:
-    """One hypothesis' graph (module docstring, graph 2).
+def track_window_graph(history: Sequence[Detections], strong: NDArray, surfaces: TieSurfaces, *,
+                       cfg: GraphConfig, n_neighbours: int, r_max_m: float,
+                       tie_sigma: float = 1.0) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """:func:`track_window_problem` as a GTSAM graph and its initial values (the reference path)."""
+    return track_window_problem(history, strong, surfaces, cfg=cfg, n_neighbours=n_neighbours, r_max_m=r_max_m,
+                                tie_sigma=tie_sigma).to_gtsam()
+
+
+def virtual_problem(agent_id: NDArray, agent_pos: NDArray, agent_vel: NDArray, agent_label: NDArray,
+                    virtual_pos: NDArray, virtual_comm: NDArray, surfaces: TieSurfaces,
+                    occlusion: OcclusionSurface | None, *, n_neighbours: int, r_max_m: float,
+                    occlusion_sigma_m: float, tie_sigma: float = 1.0, slot: int = 0) -> tuple[Problem, NDArray]:
+    """One hypothesis' graph (module docstring, graph 2), as arrays.
 
     Args:
         agent_id, agent_pos, agent_vel, agent_label: (M,), (M, 2), (M, 2), (M,) the tracked agents at
@@ -129,30 +148,40 @@ def virtual_graph(agent_id: NDArray, agent_pos: NDArray, agent_vel: NDArray, age
         tie_sigma: temperature of the tie factors.
         slot: window slot index used in the keys.
     Returns:
-        graph, initial values, and the virtual agents' keys.
+        the problem, and (V,) the virtual agents' variable indices (the first V variables).
     """
-    graph = gtsam.NonlinearFactorGraph()
-    values = gtsam.Values()
-    fixed = gtsam.noiseModel.Isotropic.Sigma(2, FIXED_SIGMA)
-    prior = gtsam.noiseModel.Isotropic.Sigma(2, VIRTUAL_PRIOR_SIGMA_M)
-    used: set[int] = set()
-    ukeys = []
-    nbs = nearest_neighbours(agent_pos, virtual_pos, k=n_neighbours, r_max_m=r_max_m, exclude_self=False)
-    for v, (p, c, nb) in enumerate(zip(virtual_pos, virtual_comm.tolist(), nbs)):
-        uk = u_key(v, slot)
-        ukeys.append(uk)
-        values.insert(uk, gtsam.Point2(*p))
-        graph.add(gtsam.PriorFactorPoint2(uk, gtsam.Point2(*p), prior))
-        if occlusion is not None:
-            graph.add(make_occlusion_factor(occlusion, uk, sigma_m=occlusion_sigma_m))
+    reg = Variables()
+    vpos = np.asarray(virtual_pos, dtype=np.float64).reshape(-1, 2)
+    uvar = reg.add_many(np.array([u_key(v, slot) for v in range(len(vpos))], dtype=np.int64), vpos)
+    nbs = nearest_neighbours(agent_pos, vpos, k=n_neighbours, r_max_m=r_max_m, exclude_self=False)
+    used = sorted({i for nb in nbs for i in nb.tolist()})
+    ax = {i: reg.add(x_key(int(agent_id[i]), slot), agent_pos[i]) for i in used}
+    av = {i: reg.add(v_key(int(agent_id[i]), slot), agent_vel[i]) for i in used}
+    ti, tv, tj, ts = [], [], [], []
+    for v, (c, nb) in enumerate(zip(np.asarray(virtual_comm).tolist(), nbs)):
         for i in nb.tolist():
-            a = int(agent_id[i])
-            if i not in used:
-                used.add(i)
-                values.insert(x_key(a, slot), gtsam.Point2(*agent_pos[i]))
-                values.insert(v_key(a, slot), gtsam.Point2(*agent_vel[i]))
-                graph.add(gtsam.PriorFactorPoint2(x_key(a, slot), gtsam.Point2(*agent_pos[i]), fixed))
-                graph.add(gtsam.PriorFactorPoint2(v_key(a, slot), gtsam.Point2(*agent_vel[i]), fixed))
-            graph.add(make_tie_factor(surfaces.of(int(agent_label[i]) == c), x_key(a, slot), v_key(a, slot), uk,
-                                      sigma=tie_sigma))
-    return graph, values, ukeys
+            ti.append(ax[i]), tv.append(av[i]), tj.append(uvar[v]), ts.append(int(agent_label[i]) == c)
+    i64 = lambda a: np.asarray(a, dtype=np.int64)  # noqa: E731
+    fixed_var = i64([ax[i] for i in used] + [av[i] for i in used])
+    fixed_mean = np.concatenate([np.asarray(agent_pos, dtype=np.float64).reshape(-1, 2)[used],
+                                 np.asarray(agent_vel, dtype=np.float64).reshape(-1, 2)[used]])
+    factors = [Point2Priors(uvar, vpos, VIRTUAL_PRIOR_SIGMA_M)]
+    if occlusion is not None:
+        factors.append(OcclusionFactors(uvar, occlusion, occlusion_sigma_m))
+    factors.append(Point2Priors(fixed_var, fixed_mean.reshape(-1, 2), FIXED_SIGMA))
+    factors += _tie_sets(i64(ti), i64(tv), i64(tj), np.array(ts, dtype=bool), surfaces, tie_sigma)
+    return reg.problem(factors), uvar
+
+
+def virtual_graph(agent_id: NDArray, agent_pos: NDArray, agent_vel: NDArray, agent_label: NDArray,
+                  virtual_pos: NDArray, virtual_comm: NDArray, surfaces: TieSurfaces,
+                  occlusion: OcclusionSurface | None, *, n_neighbours: int, r_max_m: float,
+                  occlusion_sigma_m: float, tie_sigma: float = 1.0, slot: int = 0
+                  ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values, list[int]]:
+    """:func:`virtual_problem` as a GTSAM graph (the reference path): graph, initial values, and
+    the virtual agents' keys."""
+    problem, uvar = virtual_problem(agent_id, agent_pos, agent_vel, agent_label, virtual_pos, virtual_comm,
+                                    surfaces, occlusion, n_neighbours=n_neighbours, r_max_m=r_max_m,
+                                    occlusion_sigma_m=occlusion_sigma_m, tie_sigma=tie_sigma, slot=slot)
+    graph, values = problem.to_gtsam()
+    return graph, values, [int(k) for k in problem.keys[uvar]]

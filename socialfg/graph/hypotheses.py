@@ -2,8 +2,8 @@
 
 :func:`refine_frame` runs graph 1 of :mod:`socialfg.graph.build` once (the tracked people over the
 last ~1 s, with their ties), then graph 2 per hypothesis (its virtual agents with ties to the
-smoothed tracks and the occlusion factor), both with the Python-driven Levenberg-Marquardt of
-:mod:`socialfg.graph.solve`. Each refined hypothesis carries the marginal covariances of its
+smoothed tracks and the occlusion factor), both as :class:`~socialfg.graph.problem.Problem` s solved on the configured path
+(:func:`~socialfg.graph.batched.solve_problem`: numpy-batched by default, GTSAM as the reference). Each refined hypothesis carries the marginal covariances of its
 virtual agents and its final graph error; hypotheses are returned ranked by that error.
 """
 from __future__ import annotations
@@ -15,11 +15,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.config import GraphConfig
-from socialfg.errors import ConvergenceError
 from socialfg.factors import OcclusionSurface
-from socialfg.graph.build import TieSurfaces, track_window_graph, virtual_graph
+from socialfg.graph.batched import marginals_of, solve_many, solve_problem
+from socialfg.graph.build import TieSurfaces, track_window_problem, virtual_problem
 from socialfg.graph.keys import v_key, x_key
-from socialfg.graph.solve import levenberg_marquardt, marginal_covariances
 from socialfg.types import BlindSpotGrid, Detections, Hypothesis
 
 
@@ -66,32 +65,28 @@ def refine_frame(history: Sequence[Detections], strong: NDArray, labels: NDArray
     now = history[-1]
     kk = len(history) - 1
     if len(now) and cfg.smooth_tracks:
-        g1, v1 = track_window_graph(history, strong, surfaces, cfg=cfg, n_neighbours=n_neighbours, r_max_m=r_max_m)
-        res1 = levenberg_marquardt(g1, v1, cfg=cfg)
+        p1 = track_window_problem(history, strong, surfaces, cfg=cfg, n_neighbours=n_neighbours, r_max_m=r_max_m)
+        res1 = solve_problem(p1, cfg=cfg)
+        index = {int(k): i for i, k in enumerate(p1.keys.tolist())}
         ids = now.track_id.tolist()
-        pos = np.array([res1.values.atPoint2(x_key(a, kk)) for a in ids]).reshape(-1, 2)
-        vel = np.array([res1.values.atPoint2(v_key(a, kk)) for a in ids]).reshape(-1, 2)
+        pos = res1.x[[index[x_key(a, kk)] for a in ids]].reshape(-1, 2)
+        vel = res1.x[[index[v_key(a, kk)] for a in ids]].reshape(-1, 2)
         werr = float(res1.error)
     else:
         pos, vel, werr = np.array(now.pos).reshape(-1, 2), np.array(now.vel).reshape(-1, 2), 0.0
     occ = OcclusionSurface(blind, walkable=walkable)
-    out: list[Hypothesis] = []
-    for h in hyps:
-        if len(h) == 0:
-            out.append(replace(h, error=0.0))
-            continue
-        g2, v2, ukeys = virtual_graph(now.track_id, pos, vel, labels, h.pos, h.community, surfaces, occ,
-                                      n_neighbours=n_neighbours, r_max_m=r_max_m,
-                                      occlusion_sigma_m=occlusion_sigma_m, slot=kk)
-        res2 = levenberg_marquardt(g2, v2, cfg=cfg)
-        upos = np.array([res2.values.atPoint2(k) for k in ukeys]).reshape(-1, 2)
-        cov = h.cov
-        if covariances:
-            try:
-                cm = marginal_covariances(g2, res2.values, ukeys)
-                cov = np.stack([cm[k] for k in ukeys])
-            except ConvergenceError:
-                pass  # keep Alg. 1's sensor covariance: the graph was singular at the optimum
-        out.append(Hypothesis(h.h, upos, h.vel, h.community, cov, float(res2.error)))
+    todo = [h for h in hyps if len(h)]
+    built = [virtual_problem(now.track_id, pos, vel, labels, h.pos, h.community, surfaces, occ,
+                             n_neighbours=n_neighbours, r_max_m=r_max_m, occlusion_sigma_m=occlusion_sigma_m, slot=kk)
+             for h in todo]
+    problems, uvars = [b[0] for b in built], [b[1] for b in built]
+    results = solve_many(problems, cfg=cfg)  # the H graphs in lockstep on the batched path
+    covs = marginals_of(problems, results, uvars, cfg=cfg) if covariances else [None] * len(todo)
+    refined = {}
+    for h, res, uvar, cov in zip(todo, results, uvars, covs):
+        # a singular graph at the optimum keeps Alg. 1's sensor covariance
+        refined[id(h)] = Hypothesis(h.h, res.x[uvar].reshape(-1, 2), h.vel, h.community, h.cov if cov is None else cov,
+                                    float(res.error))
+    out = [refined.get(id(h), replace(h, error=0.0)) for h in hyps]
     out.sort(key=lambda x: x.error)
     return RefinedFrame(pos, vel, out, werr)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import operator
 
 import gtsam
+import numpy as np
 from gtsam.symbol_shorthand import U, V, X
 
 from socialfg.errors import InputError
@@ -79,3 +80,19 @@ def format_key(key: int) -> str:
     except InputError:
         return gtsam.DefaultKeyFormatter(key)
     return f"{letter}[agent={agent},k={k}]"
+
+
+def keys_array(letter: str, agent, k) -> np.ndarray:
+    """Vectorised :func:`x_key` / :func:`v_key` / :func:`u_key`: (m,) int64 keys of ``letter`` for
+    (m,) agents and slots (a gtsam ``Symbol`` is ``ord(letter) << 56 | index``).
+
+    Raises:
+        InputError: a letter other than x, v, u, or an agent or slot out of range.
+    """
+    if letter not in _LETTERS:
+        raise InputError(f"keys_array: letter must be one of x, v, u, found {letter!r}")
+    a = np.asarray(agent, dtype=np.int64)
+    s = np.asarray(k, dtype=np.int64)
+    if a.size and (a.min() < 0 or a.max() >= MAX_AGENT or s.min() < 0 or s.max() >= SLOTS_PER_AGENT):
+        raise InputError(f"keys_array: agent ids must be in [0, {MAX_AGENT}) and slots in [0, {SLOTS_PER_AGENT})")
+    return (np.int64(ord(letter)) << np.int64(56)) | (a * SLOTS_PER_AGENT + s)

@@ -36,11 +36,10 @@ from numpy.typing import NDArray
 
 from socialfg.config import Config, GraphConfig, TiesConfig, TrackingConfig
 from socialfg.errors import ConvergenceError, InputError
-from socialfg.factors import make_tie_factor
-from socialfg.graph.build import TieSurfaces, nearest_neighbours
-from socialfg.graph.keys import v_key, x_key
-from socialfg.graph.noise import detection_noise, motion_psd
-from socialfg.graph.solve import levenberg_marquardt
+from socialfg.graph.build import TieSurfaces, _tie_sets, nearest_neighbours
+from socialfg.graph.keys import keys_array
+from socialfg.graph.problem import Point2Priors, Problem, StatePriors, WnoaMotions
+from socialfg.graph.batched import solve_problem
 from socialfg.ties import classify_window, window_arrays
 from socialfg.tracking import VanillaMOT
 from socialfg.types import BlindSpotGrid, Detections, Tracks
@@ -84,19 +83,25 @@ def state_prior(xk: int, vk: int, pos: NDArray, vel: NDArray, cov: NDArray) -> g
     ``PriorFactorPoint2``: they drop the position-velocity correlation of a filtered track, and
     with it the window's current estimate drifts from the filter's (measured: IDF1 0.508 vs 0.553).
     """
-    c = 0.5 * (np.asarray(cov, dtype=np.float64) + np.asarray(cov, dtype=np.float64).T)
-    c = c + np.eye(4) * MIN_PRIOR_SIGMA**2
-    r = np.linalg.cholesky(np.linalg.inv(c)).T
-    jf = gtsam.JacobianFactor(xk, r[:, :2], vk, r[:, 2:], np.zeros(4), gtsam.noiseModel.Unit.Create(4))
-    lin = gtsam.Values()
-    lin.insert(xk, gtsam.Point2(*pos))
-    lin.insert(vk, gtsam.Point2(*vel))
-    return gtsam.LinearContainerFactor(jf, lin)
+    graph = gtsam.NonlinearFactorGraph()
+    StatePriors(np.array([0]), np.array([1]), np.concatenate([pos, vel])[None], prior_sqrt_info(cov[None])
+                ).add_to(graph, np.array([xk, vk]))
+    return graph.at(0)
 
 
-def window_graph(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | None, *, cfg: GraphConfig,
-                 n_neighbours: int, r_max_m: float) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
-    """The tracker's sliding-window graph (module docstring, back end).
+def prior_sqrt_info(cov: NDArray) -> NDArray:
+    r"""(m, 4, 4) :math:`R` with :math:`R^\top R = (P + \epsilon^2 I)^{-1}` of (m, 4, 4) filtered
+    covariances (symmetrised, floored at :data:`MIN_PRIOR_SIGMA`)."""
+    c = np.asarray(cov, dtype=np.float64)
+    c = 0.5 * (c + c.transpose(0, 2, 1)) + np.eye(4) * MIN_PRIOR_SIGMA**2
+    return np.linalg.cholesky(np.linalg.inv(c)).transpose(0, 2, 1)
+
+
+def window_problem(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | None, *, cfg: GraphConfig,
+                   n_neighbours: int, r_max_m: float) -> Problem:
+    """The tracker's sliding-window graph (module docstring, back end), as arrays.
+
+    Variables: every slot's positions, then every slot's velocities, in slot order.
 
     Args:
         slots: the window, oldest first; a track's slots are consecutive (published tracks are
@@ -106,37 +111,49 @@ def window_graph(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | Non
         cfg: graph settings.
         n_neighbours, r_max_m: tie factors per coasting track, from its nearest tracks within r_max.
     Returns:
-        graph and initial values (the slots' estimates).
+        the :class:`~socialfg.graph.problem.Problem`; its initial values are the slots' estimates.
     """
-    graph = gtsam.NonlinearFactorGraph()
-    values = gtsam.Values()
-    det_noise = detection_noise(cfg)
-    psd = motion_psd(cfg)
-    prev: dict[int, tuple[int, float]] = {}
-    for k, s in enumerate(slots):
-        for a, z, p, v, c in zip(s.track_id.tolist(), s.z, s.pos, s.vel, s.cov):
-            xk, vk = x_key(a, k), v_key(a, k)
-            values.insert(xk, gtsam.Point2(*p))
-            values.insert(vk, gtsam.Point2(*v))
-            last = prev.get(a)
-            if last is None:  # first slot of this track in the window: its filtered posterior
-                graph.add(state_prior(xk, vk, p, v, c))
-            else:
-                if np.isfinite(z[0]):
-                    graph.add(gtsam.PriorFactorPoint2(xk, gtsam.Point2(*z), det_noise))
-                graph.add(gtsam.WnoaMotionFactorPoint2(gtsam.StateData(x_key(a, last[0]), v_key(a, last[0]), last[1]),
-                                                       gtsam.StateData(xk, vk, s.t), psd))
-            prev[a] = (k, s.t)
+    ids = np.concatenate([s.track_id for s in slots]).astype(np.int64)
+    slot = np.concatenate([np.full(len(s.track_id), k, dtype=np.int64) for k, s in enumerate(slots)])
+    t = np.concatenate([np.full(len(s.track_id), s.t) for s in slots])
+    z = np.concatenate([s.z for s in slots]).reshape(-1, 2)
+    pos = np.concatenate([s.pos for s in slots]).reshape(-1, 2)
+    vel = np.concatenate([s.vel for s in slots]).reshape(-1, 2)
+    n = len(ids)
+    xvar, vvar = np.arange(n), n + np.arange(n)
+    keys = np.concatenate([keys_array("x", ids, slot), keys_array("v", ids, slot)])
+    # previous row of the same track (rows are in slot order; a stable sort by id keeps it)
+    order = np.argsort(ids, kind="stable")
+    same = ids[order][1:] == ids[order][:-1]
+    prev = np.full(n, -1, dtype=np.int64)
+    prev[order[1:][same]] = order[:-1][same]
+    first = prev < 0
+    cov = np.concatenate([s.cov for s in slots]).reshape(-1, 4, 4)
+    factors = [StatePriors(xvar[first], vvar[first], np.concatenate([pos, vel], axis=1)[first],
+                           prior_sqrt_info(cov[first]))]
+    seen = ~first & np.isfinite(z[:, 0])
+    factors.append(Point2Priors(xvar[seen], z[seen], cfg.detection_sigma_m, cfg.robust, cfg.robust_k))
+    step = np.flatnonzero(~first)
+    if len(step):
+        p = prev[step]
+        factors.append(WnoaMotions(xvar[p], vvar[p], xvar[step], vvar[step], t[p], t[step], cfg.motion_qc))
     now, kk = slots[-1], len(slots) - 1
     coasting = np.flatnonzero(~np.isfinite(now.z[:, 0]))
     if surfaces is not None and len(coasting) and len(now.track_id) > 1:
-        ids = now.track_id.tolist()
+        base = n - len(now.track_id)  # the last slot's rows
         nbs = nearest_neighbours(now.pos, now.pos, k=n_neighbours, r_max_m=r_max_m, exclude_self=True)
-        for j in coasting.tolist():
-            for i in nbs[j].tolist():
-                graph.add(make_tie_factor(surfaces.of(bool(strong[i, j])), x_key(ids[i], kk), v_key(ids[i], kk),
-                                          x_key(ids[j], kk), sigma=cfg.tracker_tie_sigma))
-    return graph, values
+        pairs = [(i, j) for j in coasting.tolist() for i in nbs[j].tolist()]
+        if pairs:
+            i, j = (np.array(c, dtype=np.int64) for c in zip(*pairs))
+            factors += _tie_sets(base + i, n + base + i, base + j, strong[i, j], surfaces, cfg.tracker_tie_sigma)
+    assert (slot[n - len(now.track_id):] == kk).all()
+    return Problem(keys, np.concatenate([pos, vel]), [f for f in factors if len(f)])
+
+
+def window_graph(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | None, *, cfg: GraphConfig,
+                 n_neighbours: int, r_max_m: float) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """:func:`window_problem` as a GTSAM graph and its initial values (the reference path)."""
+    return window_problem(slots, strong, surfaces, cfg=cfg, n_neighbours=n_neighbours, r_max_m=r_max_m).to_gtsam()
 
 
 def front_end_config(tracking: TrackingConfig, graph: GraphConfig) -> TrackingConfig:
@@ -200,19 +217,21 @@ class GraphTracker:
         cfg = self.graph_cfg
         slots = self._live_slots()
         strong = tie_classes(slots, cfg=self.ties_cfg) if self.surfaces is not None else None
-        g, v0 = window_graph(slots, strong, self.surfaces, cfg=cfg, n_neighbours=cfg.tracker_neighbours,
-                             r_max_m=self.ties_cfg.r_max_m)
+        problem = window_problem(slots, strong, self.surfaces, cfg=cfg, n_neighbours=cfg.tracker_neighbours,
+                                 r_max_m=self.ties_cfg.r_max_m)
         now = slots[-1]
         try:
-            res = levenberg_marquardt(g, v0, cfg=cfg)
+            res = solve_problem(problem, cfg=cfg)
         except ConvergenceError:
             return now.pos, now.vel  # keep the filter's estimate for this step
         self.last_error = res.error
-        vals = res.values
-        for k, s in enumerate(slots):
-            for r, a in enumerate(s.track_id.tolist()):
-                s.pos[r] = vals.atPoint2(x_key(a, k))
-                s.vel[r] = vals.atPoint2(v_key(a, k))
+        n = len(problem.keys) // 2
+        start = 0
+        for s in slots:
+            m = len(s.track_id)
+            s.pos[:] = res.x[start:start + m]
+            s.vel[:] = res.x[n + start:n + start + m]
+            start += m
         self._slots = deque(slots)
         return now.pos.copy(), now.vel.copy()
 

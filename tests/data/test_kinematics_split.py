@@ -134,3 +134,26 @@ def test_protocol_split_three_parts_by_time():
     assert d.validation_fraction == 0.15
     np.testing.assert_array_equal(validation_part(traj, d).frame, protocol_split(traj, 0.7, 0.15)[1].frame)
     assert len(validation_part(traj, DataConfig(validation_fraction=0.0))) == 0
+
+
+def test_nested_tuning_split_never_reads_the_test_part():
+    """The nested tuning table ends before the test part, and its own protocol scores 55-70 % of
+    the recording (learn 0-40 %, gate 40-55 %)."""
+    import numpy as np
+
+    from socialfg.config import DataConfig
+    from socialfg.data import evaluation_part, load_scene, nested_tuning_split, split_frame, training_part, validation_part
+
+    traj = load_scene(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt").trajectories
+    cfg = DataConfig()  # 0.7 / 0.15
+    head, data = nested_tuning_split(traj, cfg)
+    cut = lambda f: split_frame(traj, f)  # noqa: E731
+    assert head.frame.max() < cut(0.7) and head.frame.min() == traj.frame.min()
+    tr, va, sc = training_part(head, data), validation_part(head, data), evaluation_part(head, data)
+    span = traj.frame.max() - traj.frame.min()
+    assert abs(tr.frame.max() - cut(0.40)) <= 0.01 * span
+    assert abs(va.frame.min() - cut(0.40)) <= 0.01 * span and abs(va.frame.max() - cut(0.55)) <= 0.01 * span
+    assert abs(sc.frame.min() - cut(0.55)) <= 0.01 * span and sc.frame.max() < cut(0.7)
+    assert not np.isin(sc.frame, evaluation_part(traj, cfg).frame).any()
+    with pytest.raises(InputError, match="nested tuning"):
+        nested_tuning_split(traj, DataConfig(validation_fraction=0.0))
