@@ -40,6 +40,7 @@ from scipy.interpolate import RectBivariateSpline
 from scipy.ndimage import gaussian_filter
 
 from socialfg.errors import InputError, ShapeError
+from socialfg.factors.bicubic import BicubicTable
 from socialfg.ties.lookup import KINDS, mean_one_density
 from socialfg.types import TieModel
 
@@ -50,6 +51,7 @@ SURFACE_CELLS_PER_M: Final = 20  # raster nodes per metre (5 cm) of the spline
 SURFACE_SMOOTH_M: Final = 0.1  # Gaussian pre-filter of the histogram raster (= imputation.sensor_sigma_m)
 FLOOR_WEIGHT: Final = 1e-2  # weight of the broad Gaussian floor, on the mean-one scale
 SQRT_OFFSET: Final = 1e-2  # c in r = sqrt(2 (e + c)): keeps r > 0 so dr/de stays finite
+TABLE_MIN_POINTS: Final = 128  # batches this large use the per-cell polynomials (BicubicTable), smaller ones fitpack
 
 
 # -- agent frame (paper Eq. 1) ------------------------------------------------------------------
@@ -167,6 +169,7 @@ class TieSurface:
         # derivative splines, built once: ev(..., dx=1) would rebuild them at every call (~40 us)
         self._spline_dx = self._spline.partial_derivative(1, 0)
         self._spline_dy = self._spline.partial_derivative(0, 1)
+        self._table_cache: BicubicTable | None = None
         # c0 = max log(p + f), on a raster twice as fine (the spline may peak between nodes)
         fine = np.arange(-2 * n, 2 * n + 1) * (h / 2)
         fx, fy = np.meshgrid(fine, fine, indexing="ij")
@@ -175,6 +178,12 @@ class TieSurface:
                                + lg_fine))
         logger.debug("TieSurface(%s): %d x %d nodes, R = %.2f m, c0 = %.3f", kind, 2 * n + 1, 2 * n + 1,
                      self.half_width_m, self.c0)
+
+    def _table(self) -> BicubicTable:
+        """The spline's per-cell polynomials, built at the first large batch (about 0.1 s)."""
+        if self._table_cache is None:
+            self._table_cache = BicubicTable(self._spline)
+        return self._table_cache
 
     def nll(self, delta: NDArray) -> NDArray:
         r"""Vectorised :math:`e(\delta)`.
@@ -187,7 +196,10 @@ class TieSurface:
         d = np.asarray(delta, dtype=np.float64)
         x, y = d[..., 0], d[..., 1]
         inside = (np.abs(x) < self.half_width_m) & (np.abs(y) < self.half_width_m)
-        lg = np.where(inside, self._spline.ev(np.where(inside, x, 0.0), np.where(inside, y, 0.0)), 0.0)
+        lg = np.zeros(x.shape)
+        if inside.any():
+            xi, yi = x[inside], y[inside]
+            lg[inside] = self._table().value(xi, yi) if xi.size >= TABLE_MIN_POINTS else self._spline.ev(xi, yi)
         return self.c0 - self._log_f0 + (x * x + y * y) * self._inv_two_sig2 - lg
 
     def nll_and_gradient(self, delta: NDArray) -> tuple[float, NDArray]:
@@ -218,9 +230,13 @@ class TieSurface:
         inside = (np.abs(x) < self.half_width_m) & (np.abs(y) < self.half_width_m)
         if inside.any():
             xi, yi = x[inside], y[inside]
-            e[inside] -= self._spline.ev(xi, yi)
-            g[inside, 0] -= self._spline_dx(xi, yi, grid=False)
-            g[inside, 1] -= self._spline_dy(xi, yi, grid=False)
+            if xi.size >= TABLE_MIN_POINTS:
+                v, vx, vy = self._table().value_and_gradient(xi, yi)
+            else:
+                v, vx, vy = self._spline.ev(xi, yi), self._spline_dx(xi, yi, grid=False), self._spline_dy(xi, yi, grid=False)
+            e[inside] -= v
+            g[inside, 0] -= vx
+            g[inside, 1] -= vy
         return e, g
 
 

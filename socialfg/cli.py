@@ -203,6 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=30, help="frames to time")
     p.add_argument("--hypotheses", type=int, default=10, help="H")
     p.add_argument("--min-people", type=int, default=30, help="people within 8 m required per frame")
+    p.add_argument("--crowd-sizes", default="10,30,60,100,200",
+                   help="synthetic crowds: people within range, comma-separated ('' = none)")
+    p.add_argument("--crowd-hypotheses", default="1,10,50", help="synthetic crowds: the H values timed")
+    p.add_argument("--no-reference", action="store_true",
+                   help="skip the reference path (GTSAM CustomFactors) that reference_ms measures")
+    p.add_argument("--plot", type=Path, default=None, help="write the time-against-crowd-size plot here (PNG)")
+    p.add_argument("--out", type=Path, default=None, help="also write the JSON here (atomically)")
     p.add_argument("--bag", type=Path, default=None,
                    help="instead: time 'smooth --bag' end to end on this bag (e.g. data/bags/uo-180_robot_176.bag, "
                         "240 scans), one core")
@@ -449,10 +456,35 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         result = run_smooth_bench(args.bag, cfg=cfg, scan_topic=args.scan_topic, odom_topic=args.odom_topic or None)
     else:
+        sizes = _int_list(args.crowd_sizes, "--crowd-sizes")
+        hyps = _int_list(args.crowd_hypotheses, "--crowd-hypotheses") or [args.hypotheses]
         result = run_bench(args.data, cfg=cfg, n_frames=args.frames, hypotheses=args.hypotheses,
-                           min_people=args.min_people)
+                           min_people=args.min_people, crowd_sizes=sizes, crowd_hypotheses=hyps,
+                           reference=not args.no_reference)
+        if args.plot is not None:
+            from socialfg.plotting.figures import save_bench_scaling
+
+            save_bench_scaling(result["records"], args.plot)
+    if args.out is not None:
+        from socialfg.evaluation.io import write_json
+
+        write_json(args.out, result)
     print(json.dumps(result, indent=2))
     return 0
+
+
+def _int_list(text: str, option: str) -> list[int]:
+    """Comma-separated positive integers of an option ('' = none)."""
+    from socialfg.errors import InputError
+
+    out = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        if not part.isdigit() or int(part) < 1:
+            raise InputError(f"{option}: expected comma-separated positive integers, found {part!r}")
+        out.append(int(part))
+    return out
 
 
 def _single_thread_env() -> None:

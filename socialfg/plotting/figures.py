@@ -380,3 +380,47 @@ def plot_reliability(ax: Axes, diagrams: Mapping[str, Mapping[str, Sequence[floa
     ax.set_title(title)
     ax.legend(fontsize=7, loc="lower right")
     return ax
+
+
+# ----------------------------------------------------------------------------- benchmark scaling
+
+BENCH_STAGES: tuple[str, ...] = ("detection", "tracking_fg", "communities_territory", "imputation", "fg_graph",
+                                 "evaluation_kde", "total_ties", "total_fg")
+
+
+def plot_bench_scaling(ax: Axes, records: Sequence[Mapping], *, hypotheses: int = 10,
+                       stages: Sequence[str] = BENCH_STAGES) -> Axes:
+    """Median ms per frame against the people in range (synthetic crowds of ``socialfg bench``),
+    one line per stage at H = ``hypotheses`` (H-free stages as they are); the reference path
+    (``reference_ms``) dashed in the same colour. Log-log, with a slope-1 guide (linear cost)."""
+    syn = [r for r in records if str(r.get("source", "")).startswith("synthetic")]
+    if not syn:
+        raise InputError("plot_bench_scaling: no synthetic-crowd records (run bench with --crowd-sizes)")
+    for i, stage in enumerate(stages):
+        rows = sorted((r for r in syn if r["stage"] == stage and r["H"] in (None, hypotheses)), key=lambda r: r["people"])
+        if not rows:
+            continue
+        color = f"C{i}"
+        x = [r["people"] for r in rows]
+        ax.plot(x, [r["median_ms"] for r in rows], "o-", color=color, label=stage)
+        ref = [(r["people"], r["reference_ms"]) for r in rows if r["reference_ms"] is not None]
+        if ref:
+            ax.plot(*zip(*ref), "x--", color=color, label=f"{stage} (reference)")
+    xs = np.array([min(r["people"] for r in syn), max(r["people"] for r in syn)], dtype=float)
+    ax.plot(xs, xs / xs[0] * 1.0, ":", color="0.5", label="slope 1 (linear)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("people within range")
+    ax.set_ylabel(f"median ms per frame (H = {hypotheses})")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(True, which="both", alpha=0.3)
+    return ax
+
+
+def save_bench_scaling(records: Sequence[Mapping], path, *, hypotheses: int = 10):
+    """:func:`plot_bench_scaling` on a new Agg figure, written atomically to ``path``."""
+    from socialfg.plotting.report import new_figure, save_figure
+
+    fig = new_figure(figsize=(7.0, 5.0))
+    plot_bench_scaling(fig.add_subplot(1, 1, 1), records, hypotheses=hypotheses)
+    return save_figure(fig, path)
