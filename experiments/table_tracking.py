@@ -114,7 +114,10 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {"seed": args.seed}
     for kv in args.set:
         k, _, v = kv.partition("=")
-        overrides[k] = json.loads(v) if v not in ("true", "false") else v == "true"
+        try:
+            overrides[k] = json.loads(v)
+        except json.JSONDecodeError:
+            overrides[k] = v  # a string value, e.g. evaluation.split=validation
     cfg = load_config(args.config, overrides)
     names = [n for n in args.trackers.split(",") if n]
     datasets = args.datasets.split(",") if args.datasets else HERMES

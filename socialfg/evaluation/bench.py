@@ -202,13 +202,17 @@ def run_bench(data: str | Path, *, cfg: Config, n_frames: int = 30, hypotheses: 
                               pcf_model=pcf_model, reference=reference)
     records = _records(recorded, source=scene.name)
     memory = {"recorded": _peak_rss_mb()}
+    import dataclasses
+
     from socialfg.types import Obstacles
 
     ccfg = merge_config(cfg, {"evaluation": {"max_frames": crowd_frames}})
     for n in crowd_sizes:
         crowd = synthetic_crowd(int(n), rng=r_crowd)
         frames = eval_frames(crowd, 0, cfg=ccfg)
-        samples = _frame_samples(crowd, Obstacles(), [(0, frames)], model=model, cfg=ccfg, hypotheses=crowd_hypotheses,
+        # open space: the recording's walkable prior does not apply there
+        samples = _frame_samples(crowd, Obstacles(), [(0, frames)], model=dataclasses.replace(model, walkable=None),
+                                 cfg=ccfg, hypotheses=crowd_hypotheses,
                                  rng=r_crowd, reference=reference)
         records += _records(samples, source=f"synthetic {int(n)}")
         memory[f"synthetic {int(n)}"] = _peak_rss_mb()

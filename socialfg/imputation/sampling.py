@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
 from socialfg.imputation.gate import gate_open
+from socialfg.imputation.kernel import HAVE_NUMBA, sample_hypothesis
 from socialfg.imputation.occupancy import build_state, disk_overlap_fraction
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import (BlindSpotGrid, Calibration, Communities, Detections, GridSpec, Hypothesis,
@@ -175,55 +176,28 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     b_half = 0.5 * np.broadcast_to(state0.b, grid.shape).ravel()[act]  # the logit offset per active cell
     var = cfg.sensor_sigma_m**2
     hyps: list[Hypothesis] = []
+    fast = cfg.fast_kernel and HAVE_NUMBA and len(act) > 0
+    if fast:  # the compiled loop (socialfg.imputation.kernel): same arithmetic, same draws
+        kmax = np.argmax(phi_act, axis=0).astype(np.int64)  # argmax_k phi_k at each active cell (line 23)
+        needed = np.unique(kmax)
+        box_row = np.full(kk, -1, dtype=np.int64)
+        box_row[needed] = np.arange(len(needed))
+        boxes = [tables.box(int(k)) for k in needed]
+        absent_boxes = np.ascontiguousarray(np.stack([b[0] for b in boxes]))
+        diff_boxes = np.ascontiguousarray(np.stack([b[1] for b in boxes]))
+        claim_mode = 1 if tables.subtract else (2 if tables.claim is not None else 0)
+        claim = tables.claim if tables.claim is not None else np.zeros(1)
+        top64 = np.ascontiguousarray(top, dtype=np.int64)
     for hi, g in enumerate(rng.spawn(cfg.hypotheses)):  # Alg. 1, line 18
-        # Alg. 1, line 19: Z^{+(h)} <- Z (a fresh copy of the detections' maps).
-        L = L0.copy()
-        base = base0.copy()
-        q = q_act0.copy()
-        claimed = np.zeros(len(act)) if tables.subtract else None
-        chosen: list[tuple[int, int, int]] = []
-        err = 0.0
-        while len(chosen) < cfg.max_virtual and len(act):
-            qn = np.where(in_nav, q, 0.0)
-            if not qn.max() > cfg.eps_s:  # Alg. 1, line 20
-                break
-            # Alg. 1, line 21: draw x ~ q on the r_nav disk, then the local maximum of q within r_s.
-            cs = np.cumsum(qn)
-            j = min(int(np.searchsorted(cs, g.random() * cs[-1], side="right")), len(act) - 1)
-            d2 = (ay - ay[j]) ** 2 + (ax - ax[j]) ** 2
-            near = np.flatnonzero(d2 <= r_s2)
-            j = int(near[np.argmax(q[near])])
-            iy, ix = int(ay[j]), int(ax[j])
-            err -= math.log(max(q[j], 1e-300))
-            # Alg. 1, lines 22-23: add x_s to Z^{+(h)}, community argmax_k phi_k(x_s).
-            k = int(np.argmax(state0.phi[:, iy, ix]))
-            chosen.append((iy, ix, k))
-            # Alg. 1, line 24: update q (lines 6-17), only on the active cells the agent reaches.
-            # Active cells are sorted by row, so rows iy-m..iy+m are one contiguous slice (views,
-            # no fancy indexing); the padded tables are zero outside the agent's box.
-            m = tables.m
-            sl = slice(int(np.searchsorted(ay, iy - m)), int(np.searchsorted(ay, iy + m, side="right")))
-            off = ayx[sl] - ((iy - m) * tables.bw + ix - tables.width)
-            absent, diff = tables.box(k)
-            Lv = L[:, sl]
-            if cfg.tie_evidence:
-                Lv += absent.take(off)
-                Lv += (top[:, sl] == k) * diff.take(off)
-            bv = base[sl]
-            bv[tables.exclusion.take(off)] = 0.0  # body exclusion
-            if claimed is not None:
-                claimed[sl] += tables.claim.take(off)
-            elif tables.claim is not None:
-                bv *= 1.0 - min(float(q[j]), 1.0) * tables.claim.take(off)
-            t = np.tanh(a_half * Lv + b_half[sl])
-            t *= phi_half[:, sl]
-            qv = q[sl]
-            np.sum(t, axis=0, out=qv)
-            qv += phi_sum_half[sl]
-            qv *= bv
-            if claimed is not None:
-                qv -= np.minimum(claimed[sl], 1.0)
-                np.maximum(qv, 0.0, out=qv)
+        if fast:
+            js, ks, err = sample_hypothesis(
+                g.random(cfg.max_virtual), in_nav, ay, ax, ayx, L0, top64, phi_half, phi_sum_half, base0, q_act0,
+                b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim, claim_mode,
+                tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence)
+            chosen = list(zip(ay[js].tolist(), ax[js].tolist(), ks.tolist()))
+        else:
+            chosen, err = _sample_numpy(g, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0, b_half,
+                                        a_half, state0.phi, tables, r_s2, cfg)
         v = len(chosen)
         idx = np.array(chosen, dtype=np.int64).reshape(v, 3)
         pos = grid.origin + (idx[:, [1, 0]] + 0.5) / grid.cells_per_m
@@ -232,3 +206,59 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
             cov=np.broadcast_to(var * np.eye(2), (v, 2, 2)).copy(), error=float(err)))
         logger.debug("hypothesis %d: %d virtual agents, error %.3f", hi, v, err)
     return q0, hyps  # Alg. 1, line 27
+
+
+def _sample_numpy(g: np.random.Generator, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0,
+                  b_half, a_half, phi, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
+    """One hypothesis of Alg. 1 (lines 19-24) in numpy on the active cells: the reference loop that
+    :func:`socialfg.imputation.kernel.sample_hypothesis` is held to. Returns (chosen (iy, ix, k),
+    error)."""
+    # Alg. 1, line 19: Z^{+(h)} <- Z (a fresh copy of the detections' maps).
+    L = L0.copy()
+    base = base0.copy()
+    q = q_act0.copy()
+    claimed = np.zeros(len(q_act0)) if tables.subtract else None
+    chosen: list[tuple[int, int, int]] = []
+    err = 0.0
+    while len(chosen) < cfg.max_virtual and len(q_act0):
+        qn = np.where(in_nav, q, 0.0)
+        if not qn.max() > cfg.eps_s:  # Alg. 1, line 20
+            break
+        # Alg. 1, line 21: draw x ~ q on the r_nav disk, then the local maximum of q within r_s.
+        cs = np.cumsum(qn)
+        j = min(int(np.searchsorted(cs, g.random() * cs[-1], side="right")), len(q_act0) - 1)
+        d2 = (ay - ay[j]) ** 2 + (ax - ax[j]) ** 2
+        near = np.flatnonzero(d2 <= r_s2)
+        j = int(near[np.argmax(q[near])])
+        iy, ix = int(ay[j]), int(ax[j])
+        err -= math.log(max(q[j], 1e-300))
+        # Alg. 1, lines 22-23: add x_s to Z^{+(h)}, community argmax_k phi_k(x_s).
+        k = int(np.argmax(phi[:, iy, ix]))
+        chosen.append((iy, ix, k))
+        # Alg. 1, line 24: update q (lines 6-17), only on the active cells the agent reaches.
+        # Active cells are sorted by row, so rows iy-m..iy+m are one contiguous slice (views,
+        # no fancy indexing); the padded tables are zero outside the agent's box.
+        m = tables.m
+        sl = slice(int(np.searchsorted(ay, iy - m)), int(np.searchsorted(ay, iy + m, side="right")))
+        off = ayx[sl] - ((iy - m) * tables.bw + ix - tables.width)
+        absent, diff = tables.box(k)
+        Lv = L[:, sl]
+        if cfg.tie_evidence:
+            Lv += absent.take(off)
+            Lv += (top[:, sl] == k) * diff.take(off)
+        bv = base[sl]
+        bv[tables.exclusion.take(off)] = 0.0  # body exclusion
+        if claimed is not None:
+            claimed[sl] += tables.claim.take(off)
+        elif tables.claim is not None:
+            bv *= 1.0 - min(float(q[j]), 1.0) * tables.claim.take(off)
+        t = np.tanh(a_half * Lv + b_half[sl])
+        t *= phi_half[:, sl]
+        qv = q[sl]
+        np.sum(t, axis=0, out=qv)
+        qv += phi_sum_half[sl]
+        qv *= bv
+        if claimed is not None:
+            qv -= np.minimum(claimed[sl], 1.0)
+            np.maximum(qv, 0.0, out=qv)
+    return chosen, err

@@ -1,0 +1,55 @@
+"""The compiled Alg. 1 loop (socialfg.imputation.kernel) against the numpy loop: the same cells,
+communities and errors on recorded HERMES frames, for every claim and tie-evidence mode."""
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from socialfg import api
+from socialfg.config import load_config
+from socialfg.data import evaluation_part, load_scene
+from socialfg.evaluation.bench import dense_frames
+from socialfg.imputation import impute
+from socialfg.imputation.kernel import HAVE_NUMBA
+from socialfg.pipeline import tie_lookup
+from socialfg.simulation import robot_frames
+from socialfg.ties import build_communities
+
+RAW = Path(__file__).resolve().parents[2] / "data" / "raw"
+pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+
+
+@pytest.fixture(scope="module")
+def dense_obs():
+    cfg = load_config(None, {"imputation.hypotheses": 6})
+    scene = load_scene(RAW / "HERMES/Corridor-1D/uo-300-300-300.txt", cfg=cfg.data)
+    test = evaluation_part(scene.trajectories, cfg.data)
+    dense = dense_frames(test, min_people=30, radius_m=cfg.sensing.range_max_m, ids=np.unique(test.agent_id)[:40])
+    rid, frames = max(dense.items(), key=lambda kv: len(kv[1]))
+    obs = list(robot_frames(scene.trajectories, scene.obstacles, rid, cfg=cfg, rng=np.random.default_rng(1),
+                            frame_filter=frames[::8][:3]))
+    return cfg, api.load_model(), obs
+
+
+@pytest.mark.parametrize("over", [{}, {"claim": False}, {"tie_evidence": False}, {"max_virtual": 3}])
+def test_kernel_draws_what_the_numpy_loop_draws(dense_obs, over):
+    cfg, model, obs = dense_obs
+    lookup = tie_lookup(model.ties, cfg)
+    total = 0
+    for o in obs:
+        det = o.detections
+        comm = build_communities(det.pos, det.vel, o.strong, o.blind.grid, cfg=cfg.communities)
+        out = {}
+        for fast in (True, False):
+            icfg = dataclasses.replace(cfg.imputation, fast_kernel=fast, gate=False, **over)
+            out[fast] = impute(det, comm, o.blind, lookup, model.calibration, robot_pos=o.robot_pos, cfg=icfg,
+                               rng=np.random.default_rng(7))
+        np.testing.assert_array_equal(out[True][0].q, out[False][0].q)
+        for a, b in zip(out[True][1], out[False][1]):
+            np.testing.assert_array_equal(a.pos, b.pos)
+            np.testing.assert_array_equal(a.community, b.community)
+            np.testing.assert_array_equal(a.vel, b.vel)
+            assert a.error == pytest.approx(b.error, rel=1e-12, abs=1e-12)
+            total += len(a)
+    assert total > (5 if over.get("max_virtual") else 20)  # the frames do impute people
