@@ -23,7 +23,7 @@ test-fast: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow"
 
 bench: $(STAMP)
-	$(BIN)/socialfg bench
+	$(BIN)/socialfg bench --out results/bench.json --plot results/figures/bench_scaling.png --markdown results/speed.md
 
 # Every paper figure (PNG + CSV under results/figures/); about 35 minutes (fig_mse is most of it).
 figures: $(STAMP)

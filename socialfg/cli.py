@@ -210,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the reference path (GTSAM CustomFactors) that reference_ms measures")
     p.add_argument("--plot", type=Path, default=None, help="write the time-against-crowd-size plot here (PNG)")
     p.add_argument("--out", type=Path, default=None, help="also write the JSON here (atomically)")
+    p.add_argument("--markdown", type=Path, default=None, help="write the README's Speed tables here")
     p.add_argument("--bag", type=Path, default=None,
                    help="instead: time 'smooth --bag' end to end on this bag (e.g. data/bags/uo-180_robot_176.bag, "
                         "240 scans), one core")
@@ -465,6 +466,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
             from socialfg.plotting.figures import save_bench_scaling
 
             save_bench_scaling(result["records"], args.plot)
+        if args.markdown is not None:
+            from socialfg.evaluation.bench import speed_markdown
+            from socialfg.io.writers import write_text
+
+            write_text(args.markdown, speed_markdown(result))
     if args.out is not None:
         from socialfg.evaluation.io import write_json
 

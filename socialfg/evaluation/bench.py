@@ -245,3 +245,51 @@ def run_smooth_bench(bag: str | Path, *, cfg: Config, scan_topic: str = "/scan",
     return {"bag": str(bag), "scans": s["scans"], "wall_s": round(wall, 2), "ms_per_scan": round(1e3 * wall / s["scans"], 1),
             "stages_ms_per_scan": {k: round(v, 2) for k, v in s["time_ms_per_scan"].items()},
             "people_tracked": s["people_tracked"], "machine": platform.processor() or platform.machine()}
+
+
+SPEED_ROWS = (  # (stage, H, label, target ms or None) for the README's Speed table
+    ("lidar", None, "LiDAR simulation (720 rays, legs)", None),
+    ("blind_spot_map", None, "blind-spot map", None),
+    ("detection", None, "learned detector", 3.0),
+    ("tracking", None, "Vanilla-MOT step", None),
+    ("tie_classes", None, "tie classes", None),
+    ("communities_territory", None, "communities + territories", 2.0),
+    ("imputation", 10, "imputation, H = 10", 5.0),
+    ("evaluation_kde", 10, "evaluation kernels, H = 10", 2.0),
+    ("total_ties", 10, "**method `ties`, whole frame, H = 10**", 10.0),
+    ("tracking_fg", None, "factor-graph tracker, per scan", 10.0),
+    ("fg_graph_per_hypothesis", 10, "`fg` re-optimisation per hypothesis", 2.0),
+    ("total_fg", 10, "**method `fg`, whole frame, H = 10**", None),
+    ("pcf", 10, "`pcf` baseline, H = 10", None),
+)
+
+
+def speed_markdown(result: dict) -> str:
+    """The README's Speed tables from a :func:`run_bench` result: the recorded frames (with the
+    reference path and the issue-12 target) and the synthetic crowds (time against crowd size)."""
+    recs = result["records"]
+    rec_src = next((r["source"] for r in recs if not str(r["source"]).startswith("synthetic")), None)
+    get = {(r["source"], r["stage"], r["H"]): r for r in recs}
+    lines = ["| stage | median ms | p90 ms | reference path ms | speed-up | target |", "|---|---|---|---|---|---|"]
+    for stage, h, label, target in SPEED_ROWS:
+        r = get.get((rec_src, stage, h))
+        if r is None:
+            continue
+        ref, med = r["reference_ms"], r["median_ms"]
+        ref_txt = "" if ref is None else f"{ref:.1f}"
+        ratio = "" if ref is None else f"{ref / med:.1f}x"
+        goal = "" if target is None else f"<= {target:g}"
+        lines.append(f"| {label} | {med:.2f} | {r['p90_ms']:.2f} | {ref_txt} | {ratio} | {goal} |")
+    sizes = sorted({int(r["people"]) for r in recs if str(r["source"]).startswith("synthetic")})
+    if sizes:
+        lines += ["", "| stage (H = 10) | " + " | ".join(f"{n} people" for n in sizes) + " |",
+                  "|---|" + "---|" * len(sizes)]
+        for stage, h, label, _ in SPEED_ROWS:
+            cells = []
+            for n in sizes:
+                r = get.get((f"synthetic {n}", stage, h))
+                cells.append("" if r is None else f"{r['median_ms']:.1f}" +
+                             ("" if r["reference_ms"] is None else f" ({r['reference_ms']:.0f})"))
+            if any(cells):
+                lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import GraphConfig
 from socialfg.errors import ConvergenceError
+from socialfg.graph.chain import HAVE_NUMBA
 from socialfg.graph.problem import Problem, merge_problems
 from socialfg.graph.solve import (ABSOLUTE_DECREASE_TOL, LAMBDA_FACTOR, LAMBDA_MAX, LAMBDA_MIN, levenberg_marquardt,
                                   marginal_covariances)
@@ -62,6 +63,7 @@ class NormalEquations:
 
     def __init__(self, problem: Problem, *, dense: bool) -> None:
         self.problem, self.dense = problem, dense
+        self.use_chain = True  # tests switch it off to hold the chain solver to SuperLU
         self.n2 = 2 * problem.n
         self._pattern: tuple | None = None
 
@@ -113,6 +115,9 @@ class NormalEquations:
             a[np.diag_indices_from(a)] += lam
             return scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, lower=True, check_finite=False), -g,
                                           check_finite=False)
+        chain = self.problem.chain
+        if chain is not None and HAVE_NUMBA and self.use_chain:  # a tracker window: the chain solver
+            return chain.solve(h, g, lam)
         data = h.data.copy()
         data[self._pattern[2][3]] += lam
         a = scipy.sparse.csc_matrix((data, h.indices, h.indptr), shape=h.shape)
@@ -155,7 +160,7 @@ def batched_levenberg_marquardt(problem: Problem, *, cfg: GraphConfig, x0: NDArr
         while lam <= LAMBDA_MAX:
             try:
                 delta = system.solve(h, g, lam)
-            except (np.linalg.LinAlgError, RuntimeError, ValueError) as exc:
+            except (np.linalg.LinAlgError, RuntimeError, ValueError, ZeroDivisionError) as exc:
                 raise ConvergenceError(f"levenberg_marquardt: linear solve failed at iteration {iteration} "
                                        f"(lambda={lam:g}): {exc}") from exc
             trial = x + delta.reshape(-1, 2)

@@ -313,11 +313,13 @@ class Problem:
         keys: (n,) int64 the GTSAM key of each variable (for the reference path and messages).
         x0: (n, 2) float64 initial values.
         factors: the factor sets.
+        chain: the window's track/slot layout, for the chain solver (None: a general graph).
     """
 
     keys: NDArray
     x0: NDArray
     factors: list[FactorSet]
+    chain: object | None = None  # a ChainLayout (socialfg.graph.chain) when the graph is a tracker window
 
     @property
     def n(self) -> int:

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from socialfg.config import Config, GraphConfig, TiesConfig, TrackingConfig
 from socialfg.errors import ConvergenceError, InputError
 from socialfg.graph.build import TieSurfaces, _tie_sets, nearest_neighbours
+from socialfg.graph.chain import ChainLayout
 from socialfg.graph.keys import keys_array
 from socialfg.graph.problem import Point2Priors, Problem, StatePriors, WnoaMotions
 from socialfg.graph.batched import solve_problem
@@ -137,8 +138,9 @@ def window_problem(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | N
     if len(step):
         p = prev[step]
         factors.append(WnoaMotions(xvar[p], vvar[p], xvar[step], vvar[step], t[p], t[step], cfg.motion_qc))
-    now, kk = slots[-1], len(slots) - 1
+    now = slots[-1]
     coasting = np.flatnonzero(~np.isfinite(now.z[:, 0]))
+    tied_rows = np.zeros(0, dtype=np.int64)
     if surfaces is not None and len(coasting) and len(now.track_id) > 1:
         base = n - len(now.track_id)  # the last slot's rows
         nbs = nearest_neighbours(now.pos, now.pos, k=n_neighbours, r_max_m=r_max_m, exclude_self=True)
@@ -146,8 +148,9 @@ def window_problem(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | N
         if pairs:
             i, j = (np.array(c, dtype=np.int64) for c in zip(*pairs))
             factors += _tie_sets(base + i, n + base + i, base + j, strong[i, j], surfaces, cfg.tracker_tie_sigma)
-    assert (slot[n - len(now.track_id):] == kk).all()
-    return Problem(keys, np.concatenate([pos, vel]), [f for f in factors if len(f)])
+            tied_rows = np.concatenate([base + i, base + j])
+    layout = ChainLayout(ids, slot, len(slots), tied_rows)
+    return Problem(keys, np.concatenate([pos, vel]), [f for f in factors if len(f)], chain=layout)
 
 
 def window_graph(slots: list[Slot], strong: NDArray, surfaces: TieSurfaces | None, *, cfg: GraphConfig,

@@ -66,6 +66,13 @@ def write_json(path: str | Path, data: Any) -> Path:
     return Path(path)
 
 
+def write_text(path: str | Path, text: str) -> Path:
+    """A text file (UTF-8), atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
+
+
 def write_csv(path: str | Path, rows: list[dict[str, Any]], columns: list[str]) -> Path:
     """``rows`` as CSV with ``columns``, atomically."""
     import csv

@@ -256,3 +256,51 @@ def test_lockstep_many_equals_each_problem_alone():
     var = [np.array([0, 2]), np.array([1]), np.array([5, 6]), np.array([3]), np.array([0])]
     for got, p, r, v in zip(marginals_many(problems, many, var), problems, many, var):
         np.testing.assert_allclose(got, batched_marginals(p, r.x, v), rtol=1e-8, atol=1e-14)
+
+
+def test_chain_solver_equals_sparse_lu_on_a_recorded_window():
+    """The tracker window's chain solver (socialfg.graph.chain) gives SuperLU's step, for every
+    damping, on a window with ties between coasting tracks (uo-300, the densest run)."""
+    from socialfg.graph import tracker as tracker_mod
+    from socialfg.graph.batched import NormalEquations
+    from socialfg.graph.chain import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    from socialfg.data import evaluation_part, load_scene
+    from socialfg.evaluation.runner import select_robots
+    from socialfg.simulation import eval_frames, robot_frames
+
+    cfg = load_config(None, {"evaluation.max_frames": 3})
+    scene = load_scene(RAW / "HERMES/Corridor-1D/uo-300-300-300.txt", cfg=cfg.data)
+    test = evaluation_part(scene.trajectories, cfg.data)
+    rid = select_robots(test, n=1, ids=None, cfg=cfg, rng=np.random.default_rng(0), source="uo-300")[0]
+    frames = eval_frames(scene.trajectories, rid, cfg=cfg, split_frame=int(test.frame.min()))
+    from socialfg import api
+
+    surfaces = TieSurfaces.from_model(api.load_model().ties)
+    seen: list[Problem] = []
+    original = tracker_mod.window_problem
+
+    def spy(*a, **k):
+        seen.append(original(*a, **k))
+        return seen[-1]
+
+    tracker_mod.window_problem = spy
+    try:
+        trk = tracker_mod.GraphTracker(cfg.tracking, cfg.graph, cfg.ties, surfaces)
+        list(robot_frames(scene.trajectories, scene.obstacles, rid, cfg=cfg, rng=np.random.default_rng(1),
+                          frame_filter=frames, extra_trackers={"fg": trk}))
+    finally:
+        tracker_mod.window_problem = original
+    tied = [p for p in seen if any(isinstance(f, TieFactors) for f in p.factors) and 2 * p.n > 400]
+    assert tied, "no window with ties"
+    for p in tied[-3:]:
+        ne = NormalEquations(p, dense=False)
+        h, g = ne(p.x0)
+        for lam in (1e-5, 1e-3, 10.0):
+            ne.use_chain = True
+            fast = ne.solve(h, g, lam)
+            ne.use_chain = False
+            ref = ne.solve(h, g, lam)
+            np.testing.assert_allclose(fast, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
