@@ -59,11 +59,13 @@ class NormalEquations:
     Args:
         problem: the graph.
         dense: ``H`` as a dense ndarray (small graphs) or scipy CSC.
+        chain: solve a tracker window (``problem.chain``) with :mod:`socialfg.graph.chain`.
     """
 
-    def __init__(self, problem: Problem, *, dense: bool) -> None:
+    def __init__(self, problem: Problem, *, dense: bool, chain: bool = True) -> None:
         self.problem, self.dense = problem, dense
-        self.use_chain = True  # tests switch it off to hold the chain solver to SuperLU
+        # a tracker window (problem.chain) is handed to the chain solver as COO triplets, summed there
+        self.triplets = chain and not dense and problem.chain is not None and HAVE_NUMBA
         self.n2 = 2 * problem.n
         self._pattern: tuple | None = None
 
@@ -78,6 +80,8 @@ class NormalEquations:
             gidx.append(idx.ravel())
         diag = np.arange(n2)  # the whole diagonal is in the pattern, so damping has a slot everywhere
         r, c = np.concatenate(rows + [diag]), np.concatenate(cols + [diag])
+        if self.triplets:
+            return (r.astype(np.int64), c.astype(np.int64)), np.concatenate(gidx), None
         if self.dense:
             return r * n2 + c, np.concatenate(gidx), None
         key = c * n2 + r  # CSC order: by column, then row
@@ -88,7 +92,7 @@ class NormalEquations:
         return pos, np.concatenate(gidx), (len(uniq), indices, indptr, diag_pos)
 
     def __call__(self, x: NDArray):
-        """(H, g) at ``x``."""
+        """(H, g) at ``x``; H as ``(rows, cols, vals)`` COO triplets when :attr:`triplets` is set."""
         lins = [f.linearize(x) for f in self.problem.factors]
         if self._pattern is None:
             self._pattern = self._build_pattern(lins)
@@ -102,6 +106,8 @@ class NormalEquations:
         vals.append(np.zeros(self.n2))
         v = np.concatenate(vals)
         g = np.bincount(gidx, weights=np.concatenate(gv), minlength=self.n2)
+        if self.triplets:
+            return (pos[0], pos[1], v), g
         if self.dense:
             return np.bincount(pos, weights=v, minlength=self.n2 * self.n2).reshape(self.n2, self.n2), g
         nnz, indices, indptr, _ = csc
@@ -110,14 +116,13 @@ class NormalEquations:
 
     def solve(self, h, g: NDArray, lam: float) -> NDArray:
         r""":math:`\delta = -(H + \lambda I)^{-1} g`."""
+        if self.triplets:
+            return self.problem.chain.solve(*h, g, lam)
         if self.dense:
             a = h.copy()
             a[np.diag_indices_from(a)] += lam
             return scipy.linalg.cho_solve(scipy.linalg.cho_factor(a, lower=True, check_finite=False), -g,
                                           check_finite=False)
-        chain = self.problem.chain
-        if chain is not None and HAVE_NUMBA and self.use_chain:  # a tracker window: the chain solver
-            return chain.solve(h, g, lam)
         data = h.data.copy()
         data[self._pattern[2][3]] += lam
         a = scipy.sparse.csc_matrix((data, h.indices, h.indptr), shape=h.shape)

@@ -59,8 +59,8 @@ def _chol_solve(low, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def chain_solve(data, indices, indptr, g, lam, track, level, local, n_tracks, n_levels, coupled):  # pragma: no cover
-    """:math:`\\delta = -(H + \\lambda I)^{-1} g` for H in CSC (``data``, ``indices``, ``indptr``).
+def chain_solve(rows, cols, vals, g, lam, track, level, local, n_tracks, n_levels, coupled):  # pragma: no cover
+    """:math:`\\delta = -(H + \\lambda I)^{-1} g` for H given as COO triplets (duplicates summed).
 
     Args:
         track, level, local: (2n,) each unknown's track, slot and place in its 4-vector state.
@@ -79,23 +79,21 @@ def chain_solve(data, indices, indptr, g, lam, track, level, local, n_tracks, n_
     for u in range(nu):
         present[track[u], level[u]] = True
         y[track[u], level[u], local[u]] = -g[u]
-    for c in range(nu):
+    for p in range(vals.shape[0]):
+        r, c, v = rows[p], cols[p], vals[p]
         tc, lc, kc = track[c], level[c], local[c]
-        for p in range(indptr[c], indptr[c + 1]):
-            r = indices[p]
-            tr, lr, kr = track[r], level[r], local[r]
-            v = data[p]
-            if tr == tc:
-                if lr == lc:
-                    d[tr, lr, kr, kc] += v
-                elif lc == lr + 1:
-                    o[tr, lr, kr, kc] += v
-                elif lr != lc + 1:
-                    raise ValueError("chain solver: a coupling between non-consecutive slots")
-            else:
-                if coupled[tr] < 0 or coupled[tc] < 0 or lr != n_levels - 1 or lc != n_levels - 1:
-                    raise ValueError("chain solver: tracks coupled away from the last slot")
-                cmat[4 * coupled[tr] + kr, 4 * coupled[tc] + kc] += v
+        tr, lr, kr = track[r], level[r], local[r]
+        if tr == tc:
+            if lr == lc:
+                d[tr, lr, kr, kc] += v
+            elif lc == lr + 1:
+                o[tr, lr, kr, kc] += v
+            elif lr != lc + 1:
+                raise ValueError("chain solver: a coupling between non-consecutive slots")
+        else:
+            if coupled[tr] < 0 or coupled[tc] < 0 or lr != n_levels - 1 or lc != n_levels - 1:
+                raise ValueError("chain solver: tracks coupled away from the last slot")
+            cmat[4 * coupled[tr] + kr, 4 * coupled[tc] + kc] += v
     for t in range(n_tracks):
         for lv in range(n_levels):
             for i in range(4):
@@ -194,10 +192,10 @@ class ChainLayout:
         coupled[tied] = np.arange(len(tied))
         self.coupled = coupled
 
-    def solve(self, h, g: NDArray, lam: float) -> NDArray:
-        """:math:`-(H + \\lambda I)^{-1} g` for the window's H (scipy CSC)."""
-        return chain_solve(h.data, h.indices.astype(np.int64), h.indptr.astype(np.int64), g, float(lam), self.track,
-                           self.level, self.local, self.n_tracks, self.n_levels, self.coupled)
+    def solve(self, rows: NDArray, cols: NDArray, vals: NDArray, g: NDArray, lam: float) -> NDArray:
+        """:math:`-(H + \\lambda I)^{-1} g` for the window's H as COO triplets (int64 rows and columns)."""
+        return chain_solve(rows, cols, vals, g, float(lam), self.track, self.level, self.local, self.n_tracks,
+                           self.n_levels, self.coupled)
 
 
 __all__ = ["ChainLayout", "HAVE_NUMBA", "chain_solve"]

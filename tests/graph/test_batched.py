@@ -296,11 +296,10 @@ def test_chain_solver_equals_sparse_lu_on_a_recorded_window():
     tied = [p for p in seen if any(isinstance(f, TieFactors) for f in p.factors) and 2 * p.n > 400]
     assert tied, "no window with ties"
     for p in tied[-3:]:
-        ne = NormalEquations(p, dense=False)
-        h, g = ne(p.x0)
+        chain, lu = NormalEquations(p, dense=False), NormalEquations(p, dense=False, chain=False)
+        assert chain.triplets and not lu.triplets
+        (hc, gc), (hl, gl) = chain(p.x0), lu(p.x0)
+        np.testing.assert_allclose(gc, gl, rtol=1e-12)
         for lam in (1e-5, 1e-3, 10.0):
-            ne.use_chain = True
-            fast = ne.solve(h, g, lam)
-            ne.use_chain = False
-            ref = ne.solve(h, g, lam)
-            np.testing.assert_allclose(fast, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+            ref = lu.solve(hl, gl, lam)
+            np.testing.assert_allclose(chain.solve(hc, gc, lam), ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
