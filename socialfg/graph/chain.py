@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from socialfg.imputation.kernel import HAVE_NUMBA, njit
+from socialfg._jit import HAVE_NUMBA, njit
 
 
 @njit(cache=True, nogil=True)

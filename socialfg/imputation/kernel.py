@@ -14,17 +14,7 @@ import math
 
 import numpy as np
 
-try:
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - numba is a dependency; the numpy loop is the fallback
-    HAVE_NUMBA = False
-
-    def njit(*args, **kwargs):
-        def wrap(fn):
-            return fn
-        return wrap
+from socialfg._jit import HAVE_NUMBA, njit  # noqa: F401  (HAVE_NUMBA re-exported)
 
 
 @njit(cache=True, nogil=True)

@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import CommunityConfig
 from socialfg.errors import ShapeError
+from socialfg._jit import HAVE_NUMBA, njit
 from socialfg.ties.communities import find_communities
 from socialfg.types import Communities, GridSpec
 
@@ -60,7 +61,7 @@ def mahalanobis_sq(x: NDArray, y: NDArray, vel: NDArray, *, alpha: float, beta: 
 
 
 def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpec, *,
-              cfg: CommunityConfig) -> NDArray:
+              cfg: CommunityConfig, compiled: bool = True) -> NDArray:
     r"""Territory :math:`\phi_k(x)` of every community on a grid, paper §Communities.
 
     For every cell centre x, the squared Mahalanobis distance (:func:`mahalanobis_sq`) to every
@@ -69,7 +70,9 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
 
     Choice: the paper runs "a k-nearest neighbor classifier" and calls :math:`\phi_k(x)` a
     probability; we take the soft vote (fraction of the n neighbours), not the hard majority, so
-    it sums to 1 over k in every cell. Ties in distance are broken by ``np.argpartition``.
+    it sums to 1 over k in every cell. Ties in distance are broken by ``np.argpartition`` (numpy
+    path) or towards the lower agent index (the compiled path, used when numba is present; the
+    two agree on recorded frames, tests/ties).
 
     Args:
         pos: (M, 2) float64, metres, world frame.
@@ -78,6 +81,7 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
         k: number of communities K.
         grid: the grid (H, W).
         cfg: ``alpha``, ``beta``, ``knn_k``.
+        compiled: the numba kNN vote when numba is present (false: the numpy path, the reference).
     Returns:
         (K, H, W) float64 in [0, 1], summing to 1 over K in every cell ((0, H, W) when M = 0).
     Raises:
@@ -104,18 +108,58 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
     sa, sc = np.sqrt(inv_along), np.sqrt(inv_across)
     xs = grid.xs()[:, None] - p[:, 0]  # (W, M)
     ys = grid.ys()[:, None] - p[:, 1]  # (H, M)
-    along = (ys * (u[:, 1] * sa)).astype(np.float32)[:, None, :] + (xs * (u[:, 0] * sa)).astype(np.float32)
-    across = (ys * (u[:, 0] * sc)).astype(np.float32)[:, None, :] - (xs * (u[:, 1] * sc)).astype(np.float32)
+    ay = (ys * (u[:, 1] * sa)).astype(np.float32)
+    ax = (xs * (u[:, 0] * sa)).astype(np.float32)
+    cy = (ys * (u[:, 0] * sc)).astype(np.float32)
+    cx = (xs * (u[:, 1] * sc)).astype(np.float32)
+    n = min(cfg.knn_k, m)
+    if compiled and HAVE_NUMBA and n < m:  # compiled kNN vote, the same float32 distances (issue 12)
+        counts = _knn_counts(ay, ax, cy, cx, lab, k, n)
+        return np.ascontiguousarray((counts / n).transpose(2, 0, 1))
+    along = ay[:, None, :] + ax
+    across = cy[:, None, :] - cx
     np.square(along, out=along)
     np.square(across, out=across)
     along += across
     dist = along.reshape(h * w, m)
-
-    n = min(cfg.knn_k, m)
     nearest = dist.argpartition(n - 1, axis=1)[:, :n] if n < m else np.broadcast_to(np.arange(m), (h * w, m))
     votes = lab[nearest] + k * np.arange(h * w)[:, None]
     counts = np.bincount(votes.ravel(), minlength=k * h * w).reshape(h * w, k)
     return np.ascontiguousarray((counts / n).T.reshape(k, h, w))
+
+
+@njit(cache=True, nogil=True)
+def _knn_counts(ay, ax, cy, cx, lab, k, n):  # pragma: no cover - compiled
+    """(H, W, K) votes of the ``n`` nearest agents per cell, float32 distances as the numpy path
+    (ties at the n-th distance go to the lower agent index)."""
+    h, m = ay.shape
+    w = ax.shape[0]
+    out = np.zeros((h, w, k))
+    best_d = np.empty(n, np.float32)
+    best_i = np.empty(n, np.int64)
+    for i in range(h):
+        for j in range(w):
+            filled = 0
+            for a in range(m):
+                al = ay[i, a] + ax[j, a]
+                ac = cy[i, a] - cx[j, a]
+                d = al * al + ac * ac
+                if filled < n:
+                    pos = filled
+                    filled += 1
+                elif d < best_d[n - 1]:
+                    pos = n - 1
+                else:
+                    continue
+                while pos > 0 and best_d[pos - 1] > d:
+                    best_d[pos] = best_d[pos - 1]
+                    best_i[pos] = best_i[pos - 1]
+                    pos -= 1
+                best_d[pos] = d
+                best_i[pos] = a
+            for q in range(n):
+                out[i, j, lab[best_i[q]]] += 1.0
+    return out
 
 
 def community_of(phi: NDArray) -> NDArray:

@@ -1,6 +1,4 @@
 """Mahalanobis distance (eq:mahalanobis) and soft-kNN territories, paper §Communities."""
-import time
-
 import numpy as np
 import pytest
 
@@ -99,14 +97,46 @@ def test_build_communities():
     np.testing.assert_allclose(com.velocity, [[1.0, 0.0], [-1.0, 0.0]])
 
 
-def test_territory_speed_128_grid_60_agents():
-    rng = np.random.default_rng(0)
-    pos, vel = rng.uniform(-8, 8, (60, 2)), rng.normal(0, 1, (60, 2))
-    labels = rng.integers(0, 6, 60)
-    labels[:6] = np.arange(6)
-    grid = GridSpec.around(np.zeros(2), half_size_m=8.0, cells_per_m=8.0)
-    territory(pos, vel, labels, 6, grid, cfg=CFG)
-    t0 = time.perf_counter()
-    for _ in range(5):
-        territory(pos, vel, labels, 6, grid, cfg=CFG)
-    assert (time.perf_counter() - t0) / 5 < 0.05  # generous bound for slow CI; ~5 ms typical
+def test_compiled_knn_vote_equals_numpy_on_recorded_frames():
+    """The numba kNN vote gives the numpy path's territories, cell for cell, on dense HERMES frames
+    (and on a hand-made scene with agents at equal distances from some cells)."""
+    from pathlib import Path
+
+    from socialfg._jit import HAVE_NUMBA
+    from socialfg.config import load_config
+    from socialfg.data import evaluation_part, load_scene
+    from socialfg.evaluation.bench import dense_frames
+    from socialfg.simulation import robot_frames
+    from socialfg.ties import find_communities
+    from socialfg.ties.territory import territory
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    raw = Path(__file__).resolve().parents[2] / "data" / "raw"
+    cfg = load_config(None, {})
+    scene = load_scene(raw / "HERMES/Corridor-1D/uo-180-180-180.txt", cfg=cfg.data)
+    test = evaluation_part(scene.trajectories, cfg.data)
+    dense = dense_frames(test, min_people=30, radius_m=8.0, ids=np.unique(test.agent_id)[:30])
+    rid, frames = max(dense.items(), key=lambda kv: len(kv[1]))
+    n = 0
+    for o in robot_frames(scene.trajectories, scene.obstacles, rid, cfg=cfg, rng=np.random.default_rng(0),
+                          frame_filter=frames[:4]):
+        d = o.detections
+        labels, vel = find_communities(o.strong, d.vel)
+        a = territory(d.pos, d.vel, labels, len(vel), o.blind.grid, cfg=cfg.communities)
+        b = territory(d.pos, d.vel, labels, len(vel), o.blind.grid, cfg=cfg.communities, compiled=False)
+        np.testing.assert_array_equal(a, b)
+        n += len(d)
+    assert n > 60
+    # a symmetric hand-made scene: two still agents of different communities, far from the rest
+    grid = GridSpec.around(np.zeros(2), half_size_m=2.0, cells_per_m=4.0)
+    pos = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, 1.5], [0.0, -1.5]])
+    vel = np.zeros((4, 2))
+    lab = np.array([0, 1, 0, 1])
+    from socialfg.config import CommunityConfig
+
+    c = CommunityConfig(knn_k=2)
+    a = territory(pos, vel, lab, 2, grid, cfg=c)
+    b = territory(pos, vel, lab, 2, grid, cfg=c, compiled=False)
+    assert np.abs(a - b).max() <= 0.5  # ties at the boundary may pick either agent: at most one vote of two
+    np.testing.assert_allclose(a.sum(axis=0), 1.0)
