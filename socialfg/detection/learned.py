@@ -26,6 +26,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from socialfg._jit import HAVE_NUMBA, njit
 from socialfg.config import DetectionConfig
 from socialfg.detection.base import nms
 from socialfg.detection.cutouts import from_polar_frame, point_xy, scan_cutouts
@@ -144,7 +145,7 @@ def attend_memory(feat: torch.Tensor, idx: NDArray, prev_feat: torch.Tensor, pre
 
 
 def cluster_votes(centres: NDArray, prob: NDArray, *, radius_m: float,
-                  support_votes: float = 0.0) -> tuple[NDArray, NDArray, NDArray]:
+                  support_votes: float = 0.0, compiled: bool = True) -> tuple[NDArray, NDArray, NDArray]:
     """Greedy vote clustering: take the most probable remaining vote, gather the remaining votes
     within ``radius_m`` of it, output their probability-weighted mean; repeat.
 
@@ -158,11 +159,17 @@ def cluster_votes(centres: NDArray, prob: NDArray, *, radius_m: float,
         centres: (V, 2) float64 voted centres, metres.
         prob: (V,) float64 person probabilities of the voting points.
         radius_m: gathering radius, metres (``vote_radius_m``).
+        compiled: the numba loop when numba is present (false: the numpy loop, the reference).
     Returns:
         pos: (M, 2) float64 cluster centres; score: (M,) float64 in [0, 1]; n_votes: (M,) int64.
     """
     order = np.argsort(-prob, kind="stable")
     c, p = centres[order], prob[order]
+    if compiled and HAVE_NUMBA and len(p):  # the same greedy loop compiled (issue 12)
+        pos, score, count = _cluster_sorted(np.ascontiguousarray(c, dtype=np.float64),
+                                            np.ascontiguousarray(p, dtype=np.float64), radius_m * radius_m,
+                                            float(support_votes))
+        return pos, score, count
     free = np.ones(len(p), dtype=bool)
     pos, score, count = [], [], []
     r2 = radius_m * radius_m
@@ -180,6 +187,39 @@ def cluster_votes(centres: NDArray, prob: NDArray, *, radius_m: float,
     if not pos:
         return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64)
     return np.asarray(pos), np.asarray(score), np.asarray(count, dtype=np.int64)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")  # 0 / 0 -> nan, as numpy
+def _cluster_sorted(c, p, r2, support_votes):  # pragma: no cover - compiled
+    """:func:`cluster_votes` on votes sorted by falling probability (sequential sums)."""
+    n_v = len(p)
+    free = np.ones(n_v, np.bool_)
+    pos = np.empty((n_v, 2))
+    score = np.empty(n_v)
+    count = np.empty(n_v, np.int64)
+    m = 0
+    for i in range(n_v):
+        if not free[i]:
+            continue
+        sw = swx = swy = 0.0
+        n = 0
+        for j in range(n_v):
+            if free[j]:
+                dx = c[j, 0] - c[i, 0]
+                dy = c[j, 1] - c[i, 1]
+                if dx * dx + dy * dy <= r2:
+                    free[j] = False
+                    sw += p[j]
+                    swx += p[j] * c[j, 0]
+                    swy += p[j] * c[j, 1]
+                    n += 1
+        pos[m, 0] = swx / sw
+        pos[m, 1] = swy / sw
+        mean = sw / n
+        score[m] = mean * (1.0 - np.exp(-n / support_votes)) if support_votes > 0 else mean
+        count[m] = n
+        m += 1
+    return pos[:m].copy(), score[:m].copy(), count[:m].copy()
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:

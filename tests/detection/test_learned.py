@@ -203,3 +203,18 @@ def test_train_detector_is_seeded(zara, tmp_path):
     save_checkpoint(p1, path)
     det = LearnedDetector(DetectionConfig(), checkpoint=path)
     assert det.net.channels == (4, 8)
+
+
+@pytest.mark.parametrize("support", [0.0, 3.0])
+def test_cluster_votes_compiled_equals_numpy(support):
+    """The compiled greedy clustering gives the numpy loop's clusters (positions to rounding) on
+    dense random votes with exact ties in probability."""
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(-4, 4, (600, 2))
+    prob = np.round(rng.uniform(0.01, 1, 600), 2)  # many equal probabilities: the stable order matters
+    a = cluster_votes(centres, prob, radius_m=0.2, support_votes=support)
+    b = cluster_votes(centres, prob, radius_m=0.2, support_votes=support, compiled=False)
+    assert len(a[0]) == len(b[0]) > 100
+    np.testing.assert_allclose(a[0], b[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a[1], b[1], rtol=1e-12)
+    np.testing.assert_array_equal(a[2], b[2])
