@@ -53,7 +53,7 @@ def detected_density(det_pos: NDArray, robot_pos: NDArray, *, r_nav_m: float) ->
 
 def fit_gate(density: NDArray, gain: NDArray, groups: NDArray | None = None, *,
              confidence: float = CONFIDENCE, familywise: bool = True,
-             rng: np.random.Generator | None = None) -> float:
+             rng: np.random.Generator | None = None, strata: NDArray | None = None) -> float:
     r"""The density threshold :math:`\rho^*` that maximises the summed MSE gain (module docstring).
 
     With ``familywise`` the confidence holds for the threshold *chosen*, not only for each one on
@@ -73,6 +73,10 @@ def fit_gate(density: NDArray, gain: NDArray, groups: NDArray | None = None, *,
         familywise: also require the min-p sign-flip test (above).
         rng: draws the flip patterns when there are more than :data:`MAX_EXACT_GROUPS` robots
             (None: ``default_rng(0)``, deterministic).
+        strata: (F,) the source recording of each frame (a pooled model; None: one source). A
+            threshold then also needs, in every source with at least two robots above it, a
+            summed gain >= 0: no recording of the pool may lose where the gate opens
+            (``imputation.gate_per_source``, beyond the paper; a robot belongs to one source).
     Returns:
         :math:`\rho^*` (people/m²): one of the frames' densities, or ``inf`` when no threshold's
         frames gain with confidence.
@@ -105,6 +109,17 @@ def fit_gate(density: NDArray, gain: NDArray, groups: NDArray | None = None, *,
     # ties in density: the threshold admits every frame of that density, so take the last of a run
     last = np.r_[ds[1:] != ds[:-1], True]
     ok = last & (lower > 0) & (n >= 2) & (total > 0)
+    if strata is not None and ok.any():
+        st = np.asarray(strata).reshape(-1)
+        if st.shape != d.shape:
+            raise ShapeError(f"fit_gate: expected strata of shape {d.shape}, found {st.shape}")
+        _, si = np.unique(st, return_inverse=True)
+        group_stratum = np.zeros(n_groups, dtype=np.int64)
+        group_stratum[gi] = si  # one source per robot
+        onehot = np.eye(int(si.max()) + 1)[group_stratum]  # (groups, S)
+        s_gain = per_group @ onehot  # (thresholds, S) summed gain of each source above each threshold
+        s_n = present.astype(np.float64) @ onehot  # robots of each source above each threshold
+        ok &= np.all((s_n < 2) | (s_gain >= 0.0), axis=1)
     if ok.any() and familywise:
         cand = last & (n >= 2)
         ok &= _passes_min_p(per_group, n, cand, confidence=confidence, rng=rng)

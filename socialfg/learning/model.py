@@ -203,7 +203,8 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
                                                          sigma_m=sigma)) for h in hyps])
         dens.append(detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m))
         gain.append(mse0 - mse1)
-    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots), rng=rngs[-1])
+    strata = np.asarray(robots) // ROBOT_ID_STRIDE if cfg.imputation.gate_per_source else None
+    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots), rng=rngs[-1], strata=strata)
 
 
 def _scene_walkable(train: Trajectories, scene: Scene, cfg: Config) -> WalkableMap | None:

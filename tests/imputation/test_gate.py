@@ -85,3 +85,28 @@ def test_fit_gate_rejects_mismatched_input():
         fit_gate(np.zeros(3), np.zeros(2))
     with pytest.raises(ShapeError):
         fit_gate(np.zeros(0), np.zeros(0))
+
+
+def test_gate_per_source_keeps_a_losing_source_closed():
+    """A pooled gate: source A gains at 0.15 and 0.25 /m², source B loses at 0.15. Pooled, the
+    best threshold is 0.15 (A's gain outweighs B's loss); per source it is 0.25, where B has no
+    frames, so no recording of the pool loses where the gate opens."""
+    import numpy as np
+
+    from socialfg.imputation.gate import fit_gate
+
+    dens, gain, robot, source = [], [], [], []
+    for r in range(6):  # source A
+        dens += [0.25, 0.15]
+        gain += [1.0 + 0.1 * r, 0.5]
+        robot += [r, r]
+        source += [0, 0]
+    for r in range(4):  # source B
+        dens += [0.15, 0.14]
+        gain += [-0.3 - 0.02 * r, -0.1]
+        robot += [100 + r, 100 + r]
+        source += [1, 1]
+    d, g, rb = np.array(dens), np.array(gain), np.array(robot)
+    assert fit_gate(d, g, rb) == 0.15
+    assert fit_gate(d, g, rb, strata=np.array(source)) == 0.25
+    assert fit_gate(d, g, rb, strata=np.zeros(len(d))) == 0.15  # one source: the pooled rule

@@ -1,0 +1,77 @@
+"""Tuning run for pooled models (issue 11): leave-one-recording-out within HERMES, scored on the
+target's *validation* robots (never its test part), with a config override such as
+``imputation.gate_per_source=true``. One JSON line per target:
+
+    python experiments/tune_pooled_gate.py --targets "HERMES bo-360-050-050" [--set KEY=VALUE ...]
+        [--robots 6] [--max-frames 20] [--hypotheses 5]
+
+The pool (the other HERMES runs) learns ties and calibration on their training parts and fits its
+gate on their validation parts; the target brings its own walkable prior from its training part.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from socialfg.config import load_config
+from socialfg.data import load_scene
+from socialfg.evaluation.runner import evaluate
+from socialfg.learning import learn_pooled_model
+from socialfg.learning.model import with_scene_walkable
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from datasets import DATASETS  # noqa: E402
+
+HERMES = [n for n in DATASETS if n.startswith("HERMES")]
+
+
+def _value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--targets", required=True, help="comma-separated HERMES names of experiments/datasets.py")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
+    ap.add_argument("--robots", type=int, default=6)
+    ap.add_argument("--max-frames", type=int, default=20)
+    ap.add_argument("--hypotheses", type=int, default=5)
+    ap.add_argument("--methods", default="vanilla,ties")
+    args = ap.parse_args(argv)
+    over = {"evaluation.max_frames": args.max_frames, "imputation.hypotheses": args.hypotheses,
+            "evaluation.split": "validation"}
+    for kv in args.set:
+        key, _, val = kv.partition("=")
+        over[key] = _value(val)
+    cfg = load_config(None, over)
+    methods = tuple(m.strip() for m in args.methods.split(","))
+    for target in (t.strip() for t in args.targets.split(",")):
+        t0 = time.time()
+        others = [n for n in HERMES if n != target]
+        pooled = learn_pooled_model([load_scene(DATASETS[n], cfg=cfg.data) for n in others], cfg=cfg,
+                                    rng=np.random.default_rng(cfg.seed))
+        sc = load_scene(DATASETS[target], cfg=cfg.data)
+        res = evaluate(sc, cfg=cfg, methods=methods, n_robots=args.robots,
+                       model=with_scene_walkable(pooled, sc, cfg=cfg))
+        m = res.summary["methods"]
+        row = {"target": target, "set": args.set, "gate": res.summary["model"]["calibration"]["gate_min_density"]}
+        for meth in methods[1:]:
+            row[meth] = {"ratio": round(m[meth]["mse"] / m["vanilla"]["mse"], 3),
+                         "recall": round(m[meth]["hidden_recall"], 3),
+                         "precision": None if m[meth]["hidden_precision"] is None else round(m[meth]["hidden_precision"], 3),
+                         "virtual": round(m[meth]["n_virtual_mean"], 1)}
+        row["s"] = round(time.time() - t0)
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
