@@ -214,3 +214,27 @@ def test_train_detector_real_folder_without_training_bags_is_one_line(tmp_path, 
     r = run_cli("-q", "train-detector", "--data", HERMES, "--real", str(tmp_path), "--scans", "5", "--epochs", "1",
                 "--out", str(tmp_path / "d.pt"), cwd=repo_root)
     assert r.returncode == 2 and "positive_3_extracted.bag" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_bench_rejects_a_bad_crowd_list(tmp_path, repo_root):
+    r = run_cli("bench", "--crowd-sizes", "10,abc", "--frames", "1", cwd=repo_root)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().startswith("socialfg: error: --crowd-sizes") and "Traceback" not in r.stderr
+
+
+@pytest.mark.slow
+def test_bench_records_and_speed_tables(tmp_path, repo_root):
+    """A small bench run: the issue-12 record format, the reference path measured for the graph
+    stages, a plot and the README's tables."""
+    out, png, md = tmp_path / "b.json", tmp_path / "b.png", tmp_path / "speed.md"
+    r = run_cli("bench", "--frames", "2", "--crowd-sizes", "10", "--crowd-hypotheses", "1", "--out", str(out),
+                "--plot", str(png), "--markdown", str(md), cwd=repo_root)
+    assert r.returncode == 0, r.stderr[-2000:]
+    d = json.loads(out.read_text())
+    keys = {"stage", "source", "people", "H", "median_ms", "p90_ms", "reference_ms"}
+    assert all(set(rec) >= keys for rec in d["records"])
+    by = {(rec["source"].startswith("synthetic"), rec["stage"]): rec for rec in d["records"]}
+    assert by[(False, "tracking_fg")]["reference_ms"] > 0 and by[(False, "fg_graph")]["reference_ms"] > 0
+    assert by[(True, "lidar")]["people"] == 10
+    assert d["peak_rss_mb"]["recorded"] > 0
+    assert png.stat().st_size > 10_000 and "| factor-graph tracker, per scan |" in md.read_text()
