@@ -168,7 +168,7 @@ class ImputationConfig:
     claim: bool = True  # a virtual agent accounts for the hidden occupancy it explains
     gate: bool = True  # impute only where the training split says it pays (imputation.gate); false = paper
     fast_kernel: bool = True  # Alg. 1's loop compiled with numba (issue 12); false = the numpy loop (reference)
-    gate_per_source: bool = False  # pooled models: no source recording may lose where the gate opens (experiment)
+    gate_per_source: bool = True  # pooled models: no source recording may lose where the gate opens (issue 11)
     context_features: bool = True  # calibrate q on the tie product plus the cell's context; false = tie product only
     # re-fit the scale and offset of q's logit on the validation part's simulated robots (later in
     # time than the training part: crowd density drifts over a run); false = the training fit as is
