@@ -220,7 +220,8 @@ def test_refinement_same_hypotheses_on_recorded_frames(recorded_run):
     for o in obs[-3:]:
         fobs = with_belief(o, "fg")
         wmask = walkable_mask(model, o)
-        comm, _, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=np.random.default_rng(2), walkable=wmask)
+        comm, _, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=np.random.default_rng(2), walkable=wmask,
+                                     gate=False)  # the refinement is under test, not the gate
         out = {}
         for backend in ("batched", "gtsam"):
             gcfg = dataclasses.replace(cfg.graph, backend=backend)
