@@ -462,19 +462,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
         result = run_bench(args.data, cfg=cfg, n_frames=args.frames, hypotheses=args.hypotheses,
                            min_people=args.min_people, crowd_sizes=sizes, crowd_hypotheses=hyps,
                            reference=not args.no_reference)
-        if args.plot is not None:
-            from socialfg.plotting.figures import save_bench_scaling
+    from socialfg.evaluation.bench import write_bench_outputs
 
-            save_bench_scaling(result["records"], args.plot)
-        if args.markdown is not None:
-            from socialfg.evaluation.bench import speed_markdown
-            from socialfg.io.writers import write_text
-
-            write_text(args.markdown, speed_markdown(result))
-    if args.out is not None:
-        from socialfg.evaluation.io import write_json
-
-        write_json(args.out, result)
+    write_bench_outputs(result, out=args.out, plot=args.plot if args.bag is None else None,
+                        markdown=args.markdown if args.bag is None else None)
     print(json.dumps(result, indent=2))
     return 0
 

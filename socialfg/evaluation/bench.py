@@ -293,3 +293,20 @@ def speed_markdown(result: dict) -> str:
             if any(cells):
                 lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def write_bench_outputs(result: dict, *, out=None, plot=None, markdown=None) -> list[Path]:
+    """Write a bench result where asked, each file atomically: the JSON (``out``), the
+    time-against-crowd-size plot (``plot``, PNG) and the README's Speed tables (``markdown``)."""
+    from socialfg.io.writers import write_json, write_text
+
+    written = []
+    if out is not None:
+        written.append(write_json(out, result))
+    if plot is not None:
+        from socialfg.plotting.figures import save_bench_scaling
+
+        written.append(save_bench_scaling(result["records"], plot))
+    if markdown is not None:
+        written.append(write_text(markdown, speed_markdown(result)))
+    return written
