@@ -22,7 +22,8 @@ from socialfg.pipeline import tie_lookup
 from socialfg.simulation import eval_frames, robot_frames
 from socialfg.types import Trajectories
 from socialfg.imputation import impute, walkable_on_grid
-from socialfg.ties import build_communities
+from socialfg.ties import build_communities, find_communities
+from socialfg.ties.territory import territory
 
 
 CROWD_SIZES = (10, 30, 60, 100, 200)  # people within range in the synthetic crowds
@@ -119,15 +120,27 @@ def _frame_samples(traj, obstacles, robot_frames_of, *, model, cfg: Config, hypo
             rec[("tracking_fg", None)] = (t.get("tracking_fg", 0.0), t.get("tracking_fg_ref") if reference else None)
             det = obs.detections
             comm, ms_comm = _time(build_communities, det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-            rec[("communities_territory", None)] = (ms_comm, None)
+            ms_comm_ref = None
+            if reference:  # the numpy kNN vote
+                t_ref = time.perf_counter()
+                labels, cvel = find_communities(obs.strong, det.vel)
+                territory(det.pos, det.vel, labels, len(cvel), obs.blind.grid, cfg=cfg.communities, compiled=False)
+                ms_comm_ref = 1e3 * (time.perf_counter() - t_ref)
+            rec[("communities_territory", None)] = (ms_comm, ms_comm_ref)
             wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
             for h in hypotheses:
                 icfg = dataclasses.replace(cfg.imputation, hypotheses=h)
+                seed = int(rng.integers(2**31))  # the fast and the reference imputation draw the same crowds
                 (_, hyps), ms_imp = _time(impute, det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                                          cfg=icfg, walkable=wmask, rng=rng)
+                                          cfg=icfg, walkable=wmask, rng=np.random.default_rng(seed))
                 _, ms_kde = _time(lambda: [occupancy_kde(np.concatenate([det.pos, x.pos]), obs.blind.grid,
                                                          sigma_m=cfg.evaluation.kernel_sigma_m) for x in hyps])
-                rec[("imputation", h)] = (ms_imp, None)
+                ms_imp_ref = None
+                if reference:  # Alg. 1's numpy loop (the same draws: the same generator state)
+                    ms_imp_ref = _time(impute, det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
+                                       cfg=dataclasses.replace(icfg, fast_kernel=False), walkable=wmask,
+                                       rng=np.random.default_rng(seed))[1]
+                rec[("imputation", h)] = (ms_imp, ms_imp_ref)
                 rec[("evaluation_kde", h)] = (ms_kde, None)
                 args = (obs.history, obs.strong, comm.labels, hyps, surfaces, obs.blind)
                 kw = dict(r_max_m=cfg.ties.r_max_m, covariances=False, walkable=wmask)
