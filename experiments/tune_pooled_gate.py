@@ -26,15 +26,9 @@ from socialfg.learning.model import with_scene_walkable
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from datasets import DATASETS  # noqa: E402
+from tune_validation import method_row, parse_value  # noqa: E402
 
 HERMES = [n for n in DATASETS if n.startswith("HERMES")]
-
-
-def _value(text: str):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,7 +44,7 @@ def main(argv: list[str] | None = None) -> int:
             "evaluation.split": "validation"}
     for kv in args.set:
         key, _, val = kv.partition("=")
-        over[key] = _value(val)
+        over[key] = parse_value(val)
     cfg = load_config(None, over)
     methods = tuple(m.strip() for m in args.methods.split(","))
     for target in (t.strip() for t in args.targets.split(",")):
@@ -61,14 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         sc = load_scene(DATASETS[target], cfg=cfg.data)
         res = evaluate(sc, cfg=cfg, methods=methods, n_robots=args.robots,
                        model=with_scene_walkable(pooled, sc, cfg=cfg))
-        m = res.summary["methods"]
-        row = {"target": target, "set": args.set, "gate": res.summary["model"]["calibration"]["gate_min_density"]}
-        for meth in methods[1:]:
-            row[meth] = {"ratio": round(m[meth]["mse"] / m["vanilla"]["mse"], 3),
-                         "recall": round(m[meth]["hidden_recall"], 3),
-                         "precision": None if m[meth]["hidden_precision"] is None else round(m[meth]["hidden_precision"], 3),
-                         "virtual": round(m[meth]["n_virtual_mean"], 1)}
-        row["s"] = round(time.time() - t0)
+        row = {"target": target, "set": args.set, **method_row(res.summary, methods), "s": round(time.time() - t0)}
         print(json.dumps(row), flush=True)
     return 0
 

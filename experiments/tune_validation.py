@@ -29,11 +29,25 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from datasets import DATASETS  # noqa: E402
 
 
-def _value(text: str):
+def parse_value(text: str):
     try:
         return json.loads(text)
     except json.JSONDecodeError:
         return text
+
+
+def method_row(summary: dict, methods) -> dict:
+    """The gate and, per method after ``vanilla``, its MSE ratio to vanilla, hidden recall /
+    precision and virtual agents per hypothesis, rounded for a JSON line."""
+    m = summary["methods"]
+    row: dict = {"gate": summary["model"]["calibration"]["gate_min_density"]}
+    for meth in methods[1:]:
+        prec = m[meth]["hidden_precision"]
+        row[meth] = {"ratio": round(m[meth]["mse"] / m["vanilla"]["mse"], 3),
+                     "recall": round(m[meth]["hidden_recall"], 3),
+                     "precision": None if prec is None else round(prec, 3),
+                     "virtual": round(m[meth]["n_virtual_mean"], 1)}
+    return row
 
 
 def _scene_and_config(path, cfg, nested: bool):
@@ -63,22 +77,15 @@ def main(argv: list[str] | None = None) -> int:
         over["evaluation.split"] = "validation"
     for kv in args.set:
         key, _, val = kv.partition("=")
-        over[key] = _value(val)
+        over[key] = parse_value(val)
     cfg = load_config(args.config, over)
     methods = tuple(m.strip() for m in args.methods.split(","))
     for name in (n.strip() for n in args.datasets.split(",")):
         t0 = time.time()
         scene, run_cfg = _scene_and_config(DATASETS[name], cfg, args.nested)
         res = evaluate(scene, cfg=run_cfg, n_robots=args.robots, methods=methods)
-        m = res.summary["methods"]
-        row = {"dataset": name, "set": args.set, "nested": args.nested,
-               "gate": res.summary["model"]["calibration"]["gate_min_density"]}
-        for meth in methods[1:]:
-            row[meth] = {"ratio": round(m[meth]["mse"] / m["vanilla"]["mse"], 3),
-                         "recall": round(m[meth]["hidden_recall"], 3),
-                         "precision": None if m[meth]["hidden_precision"] is None else round(m[meth]["hidden_precision"], 3),
-                         "virtual": round(m[meth]["n_virtual_mean"], 1)}
-        row["s"] = round(time.time() - t0)
+        row = {"dataset": name, "set": args.set, "nested": args.nested, **method_row(res.summary, methods),
+               "s": round(time.time() - t0)}
         print(json.dumps(row), flush=True)
     return 0
 

@@ -51,6 +51,18 @@ class BatchedResult:
     converged: bool
 
 
+def _block_products(lins) -> tuple[NDArray, NDArray]:
+    """Every factor's :math:`J^\\top J` block and :math:`J^\\top r`, flattened in the order the
+    normal-equation patterns index them: ((sum m (2k)^2,), (sum m 2k,))."""
+    vals, gv = [], []
+    for lin in lins:
+        m, _, k, _ = lin.jac.shape
+        j = lin.jac.reshape(m, -1, 2 * k)
+        vals.append(np.matmul(j.transpose(0, 2, 1), j).ravel())
+        gv.append(np.matmul(lin.res[:, None, :], j).ravel())
+    return np.concatenate(vals), np.concatenate(gv)
+
+
 class NormalEquations:
     """:math:`H = J^\top J` and :math:`g = J^\top r` of a problem, with the sparsity pattern built
     once: every linearisation of a set has the same variables, so the position of each 2x2 block
@@ -97,15 +109,9 @@ class NormalEquations:
         if self._pattern is None:
             self._pattern = self._build_pattern(lins)
         pos, gidx, csc = self._pattern
-        vals, gv = [], []
-        for lin in lins:
-            m, _, k, _ = lin.jac.shape
-            j = lin.jac.reshape(m, -1, 2 * k)
-            vals.append(np.matmul(j.transpose(0, 2, 1), j).ravel())
-            gv.append(np.matmul(lin.res[:, None, :], j).ravel())
-        vals.append(np.zeros(self.n2))
-        v = np.concatenate(vals)
-        g = np.bincount(gidx, weights=np.concatenate(gv), minlength=self.n2)
+        vals, gv = _block_products(lins)
+        v = np.concatenate([vals, np.zeros(self.n2)])  # the diagonal's slots (damping) close the pattern
+        g = np.bincount(gidx, weights=gv, minlength=self.n2)
         if self.triplets:
             return (pos[0], pos[1], v), g
         if self.dense:
@@ -272,14 +278,9 @@ class BlockNormalEquations:
                 gpos.append((blk[:, None] * n + loc).ravel())
             self._pattern = (np.concatenate(hpos), np.concatenate(gpos))
         hpos, gpos = self._pattern
-        vals, gv = [], []
-        for lin in lins:
-            m, _, k, _ = lin.jac.shape
-            j = lin.jac.reshape(m, -1, 2 * k)
-            vals.append(np.matmul(j.transpose(0, 2, 1), j).ravel())
-            gv.append(np.matmul(lin.res[:, None, :], j).ravel())
-        h = np.bincount(hpos, weights=np.concatenate(vals), minlength=gc * n * n).reshape(gc, n, n)
-        g = np.bincount(gpos, weights=np.concatenate(gv), minlength=gc * n).reshape(gc, n)
+        vals, gv = _block_products(lins)
+        h = np.bincount(hpos, weights=vals, minlength=gc * n * n).reshape(gc, n, n)
+        g = np.bincount(gpos, weights=gv, minlength=gc * n).reshape(gc, n)
         return h, g
 
     def solve(self, h: NDArray, g: NDArray, lam: NDArray, which: NDArray) -> NDArray:
