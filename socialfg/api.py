@@ -21,6 +21,9 @@ from socialfg.api_scenes import (  # noqa: F401
 )
 from socialfg.config import Config, to_dict
 from socialfg.errors import InputError
+from socialfg.evaluation.executor import Backend  # noqa: F401  (re-exported: where robots run)
+from socialfg.evaluation.sweep import check_spec_file, load_spec, run_sweep  # noqa: F401  (re-exported)
+from socialfg.io.outdir import prepare_out  # noqa: F401  (re-exported)
 from socialfg.io.writers import (
     write_csv,
     write_hypotheses,
@@ -52,10 +55,17 @@ def load_model(path: str | Path | None = None) -> SocialModel:
 
 def recording_config(cfg: Config, geometry) -> Config:
     """``cfg`` with the sensing limits of a recording's scans (the blind-spot rule reads them)."""
+    from socialfg.config import ConfigError, check_config
+
     fov = np.rad2deg(geometry.n_rays * geometry.angle_increment)
-    return replace(cfg, sensing=replace(cfg.sensing, n_rays=int(geometry.n_rays), fov_deg=float(min(fov, 360.0)),
-                                        range_min_m=float(geometry.range_min),
-                                        range_max_m=float(geometry.range_max)))
+    out = replace(cfg, sensing=replace(cfg.sensing, n_rays=int(geometry.n_rays), fov_deg=float(min(fov, 360.0)),
+                                       range_min_m=float(geometry.range_min),
+                                       range_max_m=float(geometry.range_max)))
+    try:
+        return check_config(out)
+    except ConfigError as exc:  # the bag's LaserScan header is what is wrong
+        raise InputError(f"the scans' geometry (LaserScan header: range_min {geometry.range_min}, range_max "
+                         f"{geometry.range_max}, {geometry.n_rays} rays) is unusable: {exc}") from exc
 
 
 def _frames_for_animation(rec, est: RecordingEstimate, truth=None):
@@ -268,7 +278,7 @@ def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path, max
     return written
 
 
-__all__ = ["evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
+__all__ = ["Backend", "check_spec_file", "load_spec", "prepare_out", "run_sweep", "evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
            "recording_config", "run_rngs", "simulated_robot", "smooth_bag", "smooth_dataset", "smooth_recording"]
 
 

@@ -31,36 +31,71 @@ def learn_on_training_split(scene: Scene, *, cfg: Config, progress: Progress = _
                        validation=validation_part(scene.trajectories, cfg.data))
 
 
-def evaluate_dataset(scene: Scene, *, cfg: Config, out: str | Path, methods: tuple[str, ...],
+#: Files of ``evaluate`` that a rerun replaces; any that this run does not write is removed.
+EVALUATE_OUTPUTS = ("report.png", "mse_per_robot.png", "tracks.parquet", "tracks_*.parquet", "tracks/robot_*.txt",
+                    "model.npz")
+
+
+def model_source(path: str | Path | None, model: SocialModel | None) -> dict[str, Any]:
+    """What ``config.json`` records of a ``--ties`` model: its path, file hash, the model's tie
+    bins and calibration, and its own provenance; ``{"learned": ...}`` when the run learns one."""
+    if path is None:
+        return {"learned": "the training split of the data (model.npz)"}
+    from socialfg.evaluation.cache import file_digest
+
+    out: dict[str, Any] = {"path": str(Path(path).resolve()), "sha256_16": file_digest(path)}
+    if model is not None:
+        t, c = model.ties, model.calibration
+        out.update(r_edges_m=[float(t.r_edges[0]), float(t.r_edges[-1]), len(t.r_edges) - 1],
+                   theta_bins=len(t.theta_edges) - 1, n_strong=int(t.n_strong), n_absent=int(t.n_absent),
+                   calibration={"a": c.a, "b": c.b, "gate_min_density": c.gate_min_density,
+                                "context": list(c.context)},
+                   provenance=model.provenance)
+    return out
+
+
+def evaluate_dataset(scene: Scene, *, cfg: Config, out: str | Path, methods: tuple[str, ...] | None = None,
                      n_robots: int | None = None, robot_ids: list[int] | None = None,
                      model: SocialModel | None = None, progress: Progress = _no_progress,
-                     figures: bool = True) -> tuple[dict[str, Any], list[Path]]:
+                     figures: bool = True, backend=None, ties_path: str | Path | None = None,
+                     ) -> tuple[dict[str, Any], list[Path]]:
     """``socialfg evaluate``: :func:`socialfg.evaluation.runner.evaluate` (resumable from
-    ``out/cache``), then ``summary.json``, ``frames.parquet``, the track files, ``model.npz``,
-    ``config.json`` and (``figures``) ``report.png`` and ``mse_per_robot.png`` into ``out``."""
+    ``out/cache``; robots on ``backend``), then ``summary.json``, ``frames.parquet``, the track
+    files, ``model.npz``, ``config.json`` and (``figures``) ``report.png`` and
+    ``mse_per_robot.png`` into ``out``.
+
+    ``out`` is checked first and locked for the run (:mod:`socialfg.io.outdir`); files of an
+    earlier run that this one replaces but does not write are removed. ``ties_path`` (the
+    ``--ties`` file of ``model``) is recorded in ``config.json``.
+
+    Returns:
+        The summary and the files written (only this run's).
+    """
     from socialfg.evaluation.io import write_rows_parquet
     from socialfg.evaluation.perception import write_track_files
     from socialfg.evaluation.runner import evaluate
+    from socialfg.io.outdir import OutputLock, prepare_out, remove_stale
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
-    res = evaluate(scene, cfg=cfg, methods=methods, n_robots=n_robots, robot_ids=robot_ids, model=model,
-                   progress=progress, cache_dir=out / "cache")
-    res.summary["wall_time_s"] = round(time.time() - t0, 2)
-    written = [write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg), "methods": list(methods)}),
-               write_json(out / "summary.json", res.summary), write_rows_parquet(out / "frames.parquet", res.rows)]
-    trackers = sorted({n for log in res.perception.values() for n in log.trackers()})
-    for name in trackers:
-        write_track_files(res.perception, out, tracker=name)
-        written.append(out / ("tracks.parquet" if name == "vanilla" else f"tracks_{name}.parquet"))
-    if trackers:
-        written.append(out / "tracks")
-    if res.model is not None:
-        res.model.save(out / "model.npz")
-        written.append(out / "model.npz")
-    if figures:
-        written += _evaluation_figures(out, res, scene)
+    out = prepare_out(out)
+    with OutputLock(out):
+        t0 = time.time()
+        res = evaluate(scene, cfg=cfg, methods=methods, n_robots=n_robots, robot_ids=robot_ids, model=model,
+                       progress=progress, cache_dir=out / "cache", backend=backend)
+        res.summary["wall_time_s"] = round(time.time() - t0, 2)
+        cfg = res.config
+        written = [write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg),
+                                                    "methods": list(cfg.evaluation.methods),
+                                                    "model": model_source(ties_path, model)}),
+                   write_json(out / "summary.json", res.summary), write_rows_parquet(out / "frames.parquet", res.rows)]
+        trackers = sorted({n for log in res.perception.values() for n in log.trackers()})
+        for name in trackers:
+            written += write_track_files(res.perception, out, tracker=name)
+        if res.model is not None:
+            res.model.save(out / "model.npz")
+            written.append(out / "model.npz")
+        if figures:
+            written += _evaluation_figures(out, res, scene)
+        remove_stale([f for pat in EVALUATE_OUTPUTS for f in out.glob(pat)], written)
     return res.summary, written
 
 

@@ -51,13 +51,30 @@ def _add_eval_args(p: argparse.ArgumentParser, *, robots_default: int | None) ->
                    help="number of robots drawn (seeded) among test-split people observed long enough")
     g.add_argument("--robot-ids", type=str, default=None, help="comma-separated agent ids to replace by the robot")
     p.add_argument("--max-frames", type=int, default=None, help="cap on evaluated frames per robot (0 = all)")
-    p.add_argument("--methods", type=str, default="vanilla,ties",
+    p.add_argument("--methods", type=str, default=None,
                    help="comma-separated: vanilla, pcf (pair-correlation baseline), ties, fg (factor-graph "
-                        "tracker + GTSAM refinement, ~5x slower)")
+                        "tracker + GTSAM refinement), fg_offline (offline smoother + fg); default: the config's "
+                        "evaluation.methods (vanilla,ties)")
     p.add_argument("--hypotheses", type=int, default=None, help="H, imputed crowds per frame (paper: H samples)")
     p.add_argument("--ties", dest="ties_model", type=Path, default=None,
                    help="a social model .npz from 'socialfg ties' instead of learning on the training split")
     _add_detector_arg(p)
+
+
+def _add_parallel_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("parallel robots (results are identical to a serial run with the same seed)")
+    g.add_argument("--workers", type=int, default=1, help="robots run in a local pool of N processes")
+    g.add_argument("--backend", choices=["serial", "processes", "dask"], default=None,
+                   help="where robots run (default: processes when --workers > 1, dask with --scheduler)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running dask.distributed scheduler, e.g. tcp://10.0.0.5:8786 (pip install "
+                        "'socialfg[cluster]')")
+
+
+def _backend(args: argparse.Namespace):
+    from socialfg.api import Backend
+
+    return Backend.of(args.workers, args.backend, args.scheduler)
 
 
 def _add_detector_arg(p: argparse.ArgumentParser) -> None:
@@ -96,6 +113,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval_args(p, robots_default=None)
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _add_parallel_args(p)
+
+    p = sub.add_parser("sweep", formatter_class=_Formatter, help="datasets x configs x seeds in one command",
+                       description="Runs 'evaluate' for every (dataset, config, seed) cell of SPEC.toml into "
+                                   "OUT/<dataset>__<config>__seed<k>/, then writes OUT/sweep.parquet and "
+                                   "OUT/sweep.md (a row per cell and method). Reruns resume: finished robots are "
+                                   "never recomputed, stale ones always are. The spec's layout is in the docs of "
+                                   "socialfg.evaluation.sweep and the README (Sweeps).")
+    p.add_argument("spec", type=Path, metavar="SPEC.toml", help="the sweep spec")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    _add_parallel_args(p)
+    p.set_defaults(workers=None)
 
     p = sub.add_parser("impute", formatter_class=_Formatter, help="impute hidden people at one robot frame",
                        description="Replace --robot-id by the robot, run it to --frame and write q(x), the H "
@@ -300,8 +329,16 @@ def _robot_ids(text: str | None) -> list[int] | None:
         raise InputError(f"--robot-ids: expected comma-separated integers, found {text!r}") from exc
 
 
-def _methods(text: str) -> tuple[str, ...]:
-    return tuple(m.strip() for m in text.split(",") if m.strip())
+def _methods(text: str | None) -> tuple[str, ...] | None:
+    """``--methods`` as a tuple; None (not given) leaves the config's ``evaluation.methods``."""
+    from socialfg.errors import InputError
+
+    if text is None:
+        return None
+    methods = tuple(m.strip() for m in text.split(",") if m.strip())
+    if not methods:
+        raise InputError(f"--methods: expected comma-separated method names, found {text!r}")
+    return methods
 
 
 def cmd_evaluate(args: argparse.Namespace, *, demo: bool = False) -> int:
@@ -311,15 +348,29 @@ def cmd_evaluate(args: argparse.Namespace, *, demo: bool = False) -> int:
     cfg = _config(args)
     if args.robots is not None and args.robots <= 0:
         raise InputError(f"--robots: expected a positive integer, found {args.robots}")
+    backend = _backend(args) if not demo else None
+    methods, robot_ids = _methods(args.methods), _robot_ids(args.robot_ids)
+    api.prepare_out(args.out)  # before any computing
     scene = _scene(args, cfg)
-    model = api.load_model(args.ties_model) if getattr(args, "ties_model", None) is not None else None
-    summary, written = api.evaluate_dataset(scene, cfg=cfg, out=args.out, methods=_methods(args.methods),
-                                            n_robots=args.robots, robot_ids=_robot_ids(args.robot_ids), model=model,
+    ties = getattr(args, "ties_model", None)
+    model = api.load_model(ties) if ties is not None else None
+    summary, written = api.evaluate_dataset(scene, cfg=cfg, out=args.out, methods=methods,
+                                            n_robots=args.robots, robot_ids=robot_ids, model=model,
                                             progress=_progress_factory(args.quiet),
-                                            figures=demo or not getattr(args, "no_figures", False))
+                                            figures=demo or not getattr(args, "no_figures", False),
+                                            backend=backend, ties_path=ties)
     _print_table(summary)
-    print("wrote " + ", ".join(str(p) for p in written))
+    print("wrote " + _written_line(written))
     return 0
+
+
+def _written_line(written: list[Path]) -> str:
+    """The files a run wrote, per-robot track files counted rather than listed."""
+    robots = [p for p in written if p.parent.name == "tracks" and p.suffix == ".txt"]
+    rest = [str(p) for p in written if p not in robots]
+    if robots:
+        rest.append(f"{robots[0].parent}/ ({len(robots)} MOT track files)")
+    return ", ".join(rest)
 
 
 def _print_table(summary: dict[str, Any]) -> None:
@@ -330,6 +381,23 @@ def _print_table(summary: dict[str, Any]) -> None:
         prec = "-" if v["hidden_precision"] is None else f"{v['hidden_precision']:.3f}"
         print(f"{m:<10}{v['mse']:>10.5f}{v['mse_unseen']:>12.5f}{v['hidden_recall']:>9.3f}{prec:>11}"
               f"{v['n_virtual_mean']:>9.2f}")
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from socialfg.api import Backend, check_spec_file, load_spec, prepare_out, run_sweep
+
+    spec = load_spec(check_spec_file(args.spec))
+    backend = Backend.of(args.workers or spec.workers, args.backend, args.scheduler)
+    prepare_out(args.out)
+
+    def on_cell(name: str, summary: dict[str, Any]) -> None:
+        meth = summary["methods"]
+        print(f"{name}: " + ", ".join(f"{m} MSE {v['mse']:.5f}" for m, v in meth.items()), flush=True)
+
+    rows, written = run_sweep(spec, out=args.out, backend=backend, progress=_progress_factory(args.quiet),
+                              on_cell=on_cell)
+    print(f"{len(spec.cells())} cells, {len(rows)} rows; wrote " + ", ".join(str(p) for p in written))
+    return 0
 
 
 def cmd_ties(args: argparse.Namespace) -> int:
@@ -351,6 +419,12 @@ def cmd_ties(args: argparse.Namespace) -> int:
 def cmd_occlusion(args: argparse.Namespace) -> int:
     from socialfg import api
 
+    from socialfg.errors import InputError
+
+    if args.robots < 1:
+        raise InputError(f"--robots: expected a positive integer, found {args.robots}")
+    if args.frame_stride < 1:
+        raise InputError(f"--frame-stride: expected a positive integer, found {args.frame_stride}")
     cfg = _config(args)
     scene = _scene(args, cfg)
     result, written = api.occlusion_severity(scene, cfg=cfg, robots=args.robots, frame_stride=args.frame_stride,
@@ -508,7 +582,7 @@ def main(argv: list[str] | None = None) -> int:
             os.environ.setdefault(k, "1")
     from socialfg.errors import InputError, SocialfgError
 
-    handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "ties": cmd_ties,
+    handlers = {"demo": lambda a: cmd_evaluate(a, demo=True), "evaluate": cmd_evaluate, "sweep": cmd_sweep, "ties": cmd_ties,
                 "occlusion": cmd_occlusion, "impute": cmd_impute, "bench": cmd_bench,
                 "train-detector": cmd_train_detector, "smooth": cmd_smooth, "export-bag": cmd_export_bag, "experiment": cmd_experiment}
     try:

@@ -2,17 +2,20 @@
 
 Units are in field names; degrees appear only here (``_deg``) and are converted by the stage that
 uses them. ``load_config(path, overrides)`` reads ``configs/*.toml`` with :mod:`tomllib` and
-rejects unknown keys (naming the nearest valid one), wrong types and out-of-range values.
+rejects unknown keys (naming the nearest valid one), wrong types, non-finite and out-of-range values
+and contradictory pairs (:func:`check_config`), each with a one-line :class:`ConfigError`. The rules
+are tables (``_CHOICES``, ``_POSITIVE``, ``_UNIT_INTERVAL``, ..., ``_ORDERED``) below the dataclasses.
 """
 from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, NamedTuple, get_type_hints
 
 from socialfg.errors import ConfigError
 
@@ -228,25 +231,9 @@ class GraphConfig:
     backend: str = "batched"  # "batched": graphs linearised in numpy (fast); "gtsam": CustomFactors + GTSAM (reference)
 
     def __post_init__(self) -> None:
-        if self.backend not in ("batched", "gtsam"):
-            raise ConfigError(f"config key 'graph.backend': expected 'batched' or 'gtsam', found {self.backend!r}")
-        if self.robust not in GRAPH_ROBUST_CHOICES:
-            raise ConfigError(f"config key 'graph.robust': expected one of {GRAPH_ROBUST_CHOICES}, found {self.robust!r}")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("robust", "smooth_tracks", "tracker_ties", "fg_tracker", "refine", "refine_walkable", "backend"):
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ConfigError(f"config key 'graph.{f.name}': expected a finite number, found {value!r}")
-            if not value > 0:
-                raise ConfigError(f"config key 'graph.{f.name}': expected > 0, found {value!r}")
-        if not isinstance(self.tracker_neighbours, int):
-            raise ConfigError(f"config key 'graph.tracker_neighbours': expected an integer, found {self.tracker_neighbours!r}")
-        if not isinstance(self.lm_max_iter, int):
-            raise ConfigError(f"config key 'graph.lm_max_iter': expected an integer, found {self.lm_max_iter!r}")
-
-
-_OFFLINE_INTEGER_FIELDS = ("flow_passes", "link_min_hits", "min_hits", "lm_max_iter")
+        # GraphConfig is built directly in code (tests, benches): check it on construction, by the
+        # same table as a loaded config (every number > 0, see _POSITIVE)
+        _check_section(self, "graph.")
 
 
 @dataclass(frozen=True)
@@ -297,18 +284,8 @@ class OfflineConfig:
     coast_exclusion_m: float = 0.6  # m, coasting stops this close to a detection (0.4: -0.0 in the first design)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool):
-                continue
-            if f.name in _OFFLINE_INTEGER_FIELDS and not isinstance(value, int):
-                raise ConfigError(f"config key 'offline.{f.name}': expected an integer, found {value!r}")
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ConfigError(f"config key 'offline.{f.name}': expected a finite number >= 0, found {value!r}")
-        for name in ("tracklet_qc", "tracklet_sigma_m", "max_gap_s", "link_qc", "motion_qc", "flow_sigma_m",
-                     "flow_sigma_mps", "flow_own_weight", "vel_prior_sigma_mps", "occlusion_sigma_m", "min_hits", "link_min_hits"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"config key 'offline.{name}': expected > 0, found {getattr(self, name)!r}")
+        # built directly by the smoother's callers: checked on construction by the shared table
+        _check_section(self, "offline.")
 
 
 @dataclass(frozen=True)
@@ -341,6 +318,12 @@ class Config:
     seed: int = 0
 
 
+# The methods a run can score (evaluation.methods). socialfg.evaluation.runner.METHODS is the same
+# tuple (a test holds them equal); it is spelled out here so that loading a config does not import
+# the evaluation stack.
+METHOD_NAMES = ("vanilla", "pcf", "ties", "fg", "fg_offline")
+
+# String keys: one of these.
 _CHOICES = {
     "sensing.body_model": ("legs", "body"),
     "detection.detector": ("oracle", "geometric", "learned"),
@@ -351,22 +334,77 @@ _CHOICES = {
     "graph.robust": GRAPH_ROBUST_CHOICES,
     "graph.backend": ("batched", "gtsam"),
 }
+# Lists of names with known choices: not empty, no name twice, each one of these. data.sdd_labels is
+# not here: SDD label names are the annotation files' own free text.
+_NAME_CHOICES = {"evaluation.methods": METHOD_NAMES}
+
+# Ranges. Every int and float key has one: by default a number must be >= 0 (each key is a count,
+# length, duration, rate, weight, noise level or probability; 0 is "off" or "none" where the field's
+# comment says so). The tables below tighten that default.
+#
+# > 0 (an integer: >= 1): scales that divide or are squared into a covariance, gates, and counts
+# that must be at least one for the stage to do anything.
 _POSITIVE = {
-    "sensing.n_rays", "sensing.fov_deg", "sensing.range_max_m", "sensing.leg_radius_m",
-    "sensing.body_radius_m", "sensing.cells_per_m", "sensing.window_half_m", "ties.t_c_s",
-    "ties.r_max_m", "ties.r_bin_m", "ties.theta_bin_deg", "ties.padding", "imputation.r_s_m",
-    "imputation.r_nav_m", "imputation.hypotheses", "imputation.sensor_sigma_m",
-    "evaluation.kernel_sigma_m", "evaluation.match_radius_m", "evaluation.eval_period_s",
-    "communities.knn_k", "communities.beta", "pcf.sigma_m", "pcf.r_min_m", "pcf.r_max_m", "pcf.r_step_m",
-    "pcf.tolerance", "pcf.relax_factor", "pcf.max_failures", "pcf.max_darts", "pcf.train_frame_stride",
+    "data.train_fraction",
+    "sensing.n_rays", "sensing.fov_deg", "sensing.range_max_m", "sensing.leg_radius_m", "sensing.body_radius_m",
+    "sensing.cells_per_m", "sensing.window_half_m",
+    "detection.min_visible_rays", "detection.min_segment_points", "detection.max_leg_radius_m",
+    "detection.cutout_window_m", "detection.cutout_points", "detection.cutout_depth_m",  # cutouts divide by depth
+    "detection.train_scans", "detection.train_epochs", "detection.train_batch", "detection.train_lr",
+    # meas_noise_std_m = 0 makes the innovation covariance singular (the Mahalanobis gate inverts it)
+    "tracking.meas_noise_std_m", "tracking.gate_chi2", "tracking.gate_distance_m",
+    "tracking.birth_hits", "tracking.birth_window",
     "background.cell_m", "background.min_observed",
+    "ties.t_c_s", "ties.r_max_m", "ties.r_bin_m", "ties.theta_bin_deg", "ties.padding",
+    "communities.beta", "communities.knn_k",  # beta is the Mahalanobis eigenvalue across the velocity
+    "imputation.r_s_m", "imputation.r_nav_m", "imputation.hypotheses", "imputation.sensor_sigma_m",
+    "imputation.calibration_robots", "imputation.calibration_frames", "imputation.calibration_label_radius_m",
+    "evaluation.kernel_sigma_m", "evaluation.match_radius_m", "evaluation.eval_period_s", "evaluation.robots",
+    # graph: every number (noise scales, thresholds, iteration counts, window)
+    "graph.window_s", "graph.detection_sigma_m", "graph.robust_k", "graph.motion_qc", "graph.tie_floor_sigma_m",
+    "graph.lm_max_iter", "graph.lm_lambda0", "graph.lm_tol", "graph.tracker_max_coast_s",
+    "graph.tracker_neighbours", "graph.tracker_tie_sigma",
+    "pcf.sigma_m", "pcf.r_min_m", "pcf.r_max_m", "pcf.r_step_m", "pcf.tolerance", "pcf.max_failures",
+    "pcf.max_darts", "pcf.train_frame_stride",
+    "offline.tracklet_qc", "offline.tracklet_sigma_m", "offline.max_gap_s", "offline.link_qc", "offline.motion_qc",
+    "offline.flow_sigma_m", "offline.flow_sigma_mps", "offline.flow_own_weight", "offline.vel_prior_sigma_mps",
+    "offline.occlusion_sigma_m", "offline.min_hits", "offline.link_min_hits",
 }
-_NON_NEGATIVE = {"smoothing.impute_period_s", "smoothing.hypotheses", "tracking.confirm_motion_m", "background.radius_m",
-                 "background.confirm_motion_m", "background.no_return_free_m", "detection.stationary_memory_alpha",
-                 "sensing.clutter_per_100m2", "sensing.clutter_clearance_m", "sensing.range_noise_per_m",
-                 "sensing.grazing_dropout_deg", "sensing.range_resolution_m"}
-_UNIT_INTERVAL = {"background.static_ratio", "data.train_fraction", "data.validation_fraction", "sensing.dropout_prob", "imputation.eps_s", "ties.min_presence",
-                  "sensing.mixed_pixel_prob"}
+# Fractions, probabilities and blend weights: in [0, 1].
+_UNIT_INTERVAL = {
+    "data.validation_fraction", "sensing.dropout_prob", "sensing.mixed_pixel_prob", "detection.score_threshold",
+    "detection.memory_alpha", "detection.stationary_memory_alpha", "detection.train_dropout_prob",
+    "background.static_ratio", "ties.min_presence", "imputation.eps_s",
+}
+_AT_LEAST = {"pcf.relax_factor": 1.0}  # the tolerance is multiplied by it: below 1 would tighten it
+_AT_MOST = {
+    "sensing.fov_deg": 360.0,  # a full turn
+    "ties.eps_theta_deg": 180.0,  # a heading difference; cos() folds larger values back
+    "ties.theta_bin_deg": 360.0,  # the histogram has 360 / this bins (at least one)
+}
+_BELOW = {"data.train_fraction": 1.0}  # 1 would leave no test part (data.split rejects it late)
+# Allowed below 0, allowed infinite: none. No default is negative or infinite, and every "off" has a
+# finite spelling (0 = off/none, sensing.grazing_dropout_deg >= 90 = off). A non-finite value would
+# only surface later as NaNs, far from the key that caused them.
+_MAY_BE_NEGATIVE: frozenset[str] = frozenset()
+_MAY_BE_INFINITE: frozenset[str] = frozenset()
+
+# Cross-field checks on the resolved config (file and overrides merged): (low key, high key, strict).
+# Not here, on purpose: tracking.max_coast_in_view_s against tracking.max_coast_s. The in-view limit is
+# shared with the fg tracker, whose coasting limit is graph.tracker_max_coast_s (3 s), and the offline
+# smoother's shipped defaults put its in-view limit (0.5 s) above its first-pass miss limit (0.3 s):
+# an in-view limit above a coasting limit is just inactive, not contradictory.
+_ORDERED = (
+    ("sensing.range_min_m", "sensing.range_max_m", True),  # no reading could lie between them
+    ("pcf.r_min_m", "pcf.r_max_m", False),  # equal = a single radius (imputation.pcf.radii)
+    ("data.validation_fraction", "data.train_fraction", True),  # validation is the end of the training range
+    ("tracking.birth_hits", "tracking.birth_window", False),  # more hits than frames could never confirm
+    ("ties.r_bin_m", "ties.r_max_m", False),  # a radial bin wider than the tie disk
+)
+# (key, value, key that must then be > 0, why).
+_NEEDS_POSITIVE = (
+    ("evaluation.split", "validation", "data.validation_fraction", "the validation part would be empty"),
+)
 
 
 def to_dict(cfg: Config) -> dict[str, Any]:
@@ -396,7 +434,10 @@ def _coerce(dotted: str, typ: Any, value: Any) -> Any:
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"config key '{dotted}': expected a number, found {value!r}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an int too large for a float
+            raise ConfigError(f"config key '{dotted}': expected a finite number, found {value!r}") from None
     if typ is str:
         if not isinstance(value, str):
             raise ConfigError(f"config key '{dotted}': expected a string, found {value!r}")
@@ -410,19 +451,119 @@ def _coerce(dotted: str, typ: Any, value: Any) -> Any:
     raise ConfigError(f"config key '{dotted}': unsupported type {name}")
 
 
+class _Range(NamedTuple):
+    lo: float
+    lo_open: bool
+    hi: float
+    hi_open: bool
+
+    def holds(self, x: float) -> bool:
+        above = x > self.lo if self.lo_open else x >= self.lo
+        below = x < self.hi if self.hi_open else x <= self.hi
+        return above and below
+
+    def text(self, integer: bool) -> str:
+        if self.hi == math.inf:
+            bound = f"{'>' if self.lo_open else '>='} {self.lo:g}"
+            return f"an integer {bound}" if integer else bound
+        return f"a value in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}{')' if self.hi_open else ']'}"
+
+
+def _range(dotted: str, integer: bool) -> _Range:
+    """The allowed range of a numeric key, from the tables above."""
+    lo = -math.inf if dotted in _MAY_BE_NEGATIVE else _AT_LEAST.get(dotted, 0.0)
+    lo_open = dotted in _POSITIVE
+    if integer and lo_open:  # say ">= 1", not "> 0", of a count
+        lo, lo_open = math.floor(lo) + 1, False
+    hi = _BELOW.get(dotted, _AT_MOST.get(dotted, 1.0 if dotted in _UNIT_INTERVAL else math.inf))
+    return _Range(lo, lo_open, hi, dotted in _BELOW)
+
+
+def _check_names(dotted: str, names: tuple[str, ...], valid: tuple[str, ...]) -> None:
+    if not names:
+        raise ConfigError(f"config key '{dotted}': expected at least one of {valid}, found none")
+    for i, n in enumerate(names):
+        if n not in valid:
+            raise ConfigError(f"config key '{dotted}': expected names from {valid}, found {n!r}")
+        if n in names[:i]:
+            raise ConfigError(f"config key '{dotted}': expected each name once, found {n!r} more than once")
+
+
 def _validate(dotted: str, value: Any) -> None:
+    """Check one coerced value against the tables above."""
     if dotted in _CHOICES and value not in _CHOICES[dotted]:
         raise ConfigError(f"config key '{dotted}': expected one of {_CHOICES[dotted]}, found {value!r}")
-    if dotted in _POSITIVE and not value > 0:
-        raise ConfigError(f"config key '{dotted}': expected > 0, found {value!r}")
-    if dotted in _NON_NEGATIVE and not (math.isfinite(value) and value >= 0):
-        raise ConfigError(f"config key '{dotted}': expected a finite value >= 0, found {value!r}")
-    if dotted in _UNIT_INTERVAL and not 0 <= value <= 1:
-        raise ConfigError(f"config key '{dotted}': expected a value in [0, 1], found {value!r}")
+    if dotted in _NAME_CHOICES:
+        _check_names(dotted, value, _NAME_CHOICES[dotted])
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return
+    if not math.isfinite(value) and dotted not in _MAY_BE_INFINITE:
+        raise ConfigError(f"config key '{dotted}': expected a finite number, found {value!r}")
+    r = _range(dotted, isinstance(value, int))
+    if not r.holds(value):
+        raise ConfigError(f"config key '{dotted}': expected {r.text(isinstance(value, int))}, found {value!r}")
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return get_type_hints(cls)
+
+
+def _check_section(obj: Any, prefix: str) -> None:
+    """Type and range of every field of one sub-config (``prefix`` = ``"graph."``)."""
+    hints = _hints(type(obj))
+    for f in fields(obj):
+        dotted = f"{prefix}{f.name}"
+        _validate(dotted, _coerce(dotted, hints[f.name], getattr(obj, f.name)))
+
+
+def _get(cfg: Config, dotted: str) -> Any:
+    return functools.reduce(getattr, dotted.split("."), cfg)
+
+
+def _names(a: str, b: str) -> tuple[str, str]:
+    """How a message calls two keys: by field name when they share a section."""
+    (sa, _, fa), (sb, _, fb) = a.rpartition("."), b.rpartition(".")
+    return (fa, fb) if sa == sb else (a, b)
+
+
+def _check_pairs(cfg: Config) -> None:
+    for lo_key, hi_key, strict in _ORDERED:
+        lo, hi = _get(cfg, lo_key), _get(cfg, hi_key)
+        if (lo >= hi) if strict else (lo > hi):
+            a, b = _names(lo_key, hi_key)
+            rule = "must be below" if strict else "must not exceed"
+            raise ConfigError(f"config keys '{lo_key}' ({lo!r}) and '{hi_key}' ({hi!r}): {a} {rule} {b}")
+    for key, value, needed, why in _NEEDS_POSITIVE:
+        if _get(cfg, key) == value and not _get(cfg, needed) > 0:
+            a, b = _names(key, needed)
+            raise ConfigError(f"config keys '{key}' ({value!r}) and '{needed}' ({_get(cfg, needed)!r}): "
+                              f"{a} = {value!r} needs {b} > 0 ({why})")
+
+
+def check_config(cfg: Config) -> Config:
+    """Check a whole config: every key's type and range, then the cross-field rules (``_ORDERED``,
+    ``_NEEDS_POSITIVE``). ``load_config`` and ``merge_config`` end with it; a caller that builds a
+    ``Config`` in code (``dataclasses.replace``) can call it too.
+
+    Returns:
+        ``cfg`` itself.
+    Raises:
+        ConfigError: the first bad key or pair, in one line.
+    """
+    hints = _hints(Config)
+    for f in fields(cfg):
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value):
+            _check_section(value, f"{f.name}.")
+        else:
+            _validate(f.name, _coerce(f.name, hints[f.name], value))
+    _check_pairs(cfg)
+    return cfg
 
 
 def _merge(obj: Any, data: dict[str, Any], prefix: str) -> Any:
-    hints = get_type_hints(type(obj))
+    hints = _hints(type(obj))
     names = [f.name for f in fields(obj)]
     changes: dict[str, Any] = {}
     for key, value in data.items():
@@ -430,7 +571,7 @@ def _merge(obj: Any, data: dict[str, Any], prefix: str) -> Any:
         if key not in names:
             near = difflib.get_close_matches(key, names, n=1)
             hint = f"; did you mean '{prefix}{near[0]}'?" if near else f"; valid keys: {', '.join(names)}"
-            raise ConfigError(f"unknown config key '{dotted}'{hint}")
+            raise ConfigError(f"unknown config key {dotted!r}{hint}")  # repr: a quoted TOML key may hold a newline
         current = getattr(obj, key)
         if dataclasses.is_dataclass(current):
             if not isinstance(value, dict):
@@ -450,20 +591,26 @@ def _nest(overrides: dict[str, Any]) -> dict[str, Any]:
         parts = dotted.split(".")
         for p in parts[:-1]:
             node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"config key {dotted!r}: '{p}' is given both a value and sub-keys")
         node[parts[-1]] = value
     return out
 
 
 def merge_config(cfg: Config, data: dict[str, Any]) -> Config:
-    """Apply a nested dict of values to ``cfg``, validating every key."""
-    return _merge(cfg, data, "")
+    """Apply a nested dict of values to ``cfg``, validating every key and then the whole result."""
+    return check_config(_merge(cfg, data, ""))
 
 
 def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
     """Defaults, then the TOML file at ``path``, then dotted ``overrides`` (``{"seed": 3}``).
 
+    Each key is checked as it is merged; the cross-field rules (:func:`check_config`) run once on
+    the result, so an override may resolve a pair the file alone would break.
+
     Raises:
-        ConfigError: unreadable file, unknown key, wrong type or out-of-range value.
+        ConfigError: unreadable file, unknown key, wrong type, out-of-range value or contradictory
+            pair of values.
     """
     cfg = Config()
     if path is not None:
@@ -475,9 +622,9 @@ def load_config(path: str | Path | None = None, overrides: dict[str, Any] | None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{path}: invalid TOML ({exc})") from exc
         try:
-            cfg = merge_config(cfg, data)
+            cfg = _merge(cfg, data, "")
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from exc
     if overrides:
-        cfg = merge_config(cfg, _nest(overrides))
-    return cfg
+        cfg = _merge(cfg, _nest(overrides), "")
+    return check_config(cfg)

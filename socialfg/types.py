@@ -546,10 +546,10 @@ class SocialModel:
             c = self.pcf
             arrays.update(pcf_r=c.r, pcf_g=c.g, pcf_stats=np.array([c.density, c.count_mean, c.count_std,
                                                                     c.sigma_m, c.n_frames], dtype=np.float64))
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(p.name + ".tmp.npz")
-        np.savez_compressed(tmp, **arrays)
-        tmp.replace(p)
+        from socialfg.atomic import atomic_path
+
+        with atomic_path(p, ".npz") as tmp:
+            np.savez_compressed(tmp, **arrays)
 
     @staticmethod
     def load(path: str | Path) -> "SocialModel":
@@ -577,6 +577,13 @@ class SocialModel:
                     d, cm, cs, sg, nf = (float(v) for v in z["pcf_stats"])
                     pcf = PcfModel(z["pcf_r"], z["pcf_g"], d, cm, cs, sg, int(nf))
                 prov = json.loads(str(z["provenance"])) if "provenance" in z else {}
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise DataFormatError(f"{path}: not a socialfg model file ({exc})") from exc
+        except KeyError as exc:
+            raise DataFormatError(f"{path}: not a socialfg model file (no array {exc} in it)") from exc
+        except (zipfile.BadZipFile, EOFError) as exc:
+            raise DataFormatError(f"{path}: not a socialfg model file (a truncated or damaged .npz archive)") from exc
+        except ValueError as exc:  # np.load's own message would suggest allow_pickle: never for a model
+            raise DataFormatError(f"{path}: not a socialfg model file (not an .npz archive made by "
+                                  "'socialfg ties')") from exc
+        except OSError as exc:
+            raise DataFormatError(f"{path}: cannot read the model file ({exc.strerror or exc})") from exc
         return SocialModel(ties, Calibration(a, b, rad, target, sig, gate, context), walk, pcf, prov)

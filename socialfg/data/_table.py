@@ -3,6 +3,9 @@
 Every failure becomes a one-line :class:`~socialfg.errors.DataFormatError` naming the file, the
 line and the field where applicable, and what was expected versus found. The fast path is
 :func:`numpy.loadtxt`; the slow line-by-line pass runs only to locate a bad line for the message.
+
+Rows may come in any order (:func:`finish` sorts them); two rows for one (frame, agent) and
+coordinates beyond :data:`MAX_ABS_COORD_M` are rejected.
 """
 from __future__ import annotations
 
@@ -18,6 +21,13 @@ from socialfg.errors import DataFormatError
 from socialfg.types import FloatArray, IntArray, Trajectories
 
 logger = logging.getLogger(__name__)
+
+# Largest |coordinate| (metres, after any unit conversion or homography) a recording may hold.
+# The bundled recordings stay within 70 m of their origin (SDD hyang: 68 m) and no pedestrian
+# recording of one site spans kilometres, so a value beyond 100 km is an outlier or a unit error
+# (a row at 1e9 m made the walkable grid gigabytes, then a MemoryError). Geo-referenced files
+# (UTM: eastings up to 8.3e5 m) must be shifted to a local origin first.
+MAX_ABS_COORD_M = 1e5
 
 
 def read_text(path: str | Path, *, layout: str) -> str:
@@ -150,29 +160,76 @@ def as_int(path: Path, values: FloatArray, *, field: str, text: str | None = Non
     return r.astype(np.int64)
 
 
+def check_coordinates(path: Path, xy: FloatArray, *, fields: Sequence[str], lines: IntArray | None = None,
+                      what: str = "data row") -> None:
+    """Raise at the first row (file order) with a coordinate beyond :data:`MAX_ABS_COORD_M`.
+
+    Args:
+        xy: (N, 2) metres, rows in file order.
+        fields: names of the source fields of x and y, quoted in the message.
+        lines: (N,) source line numbers; without them the message names the row index.
+    Raises:
+        DataFormatError: naming file, line and field.
+    """
+    bad = ~(np.abs(np.asarray(xy, dtype=np.float64).reshape(-1, 2)) <= MAX_ABS_COORD_M)  # NaN counts as bad
+    rows = np.flatnonzero(bad.any(axis=1))
+    if rows.size == 0:
+        return
+    i = int(rows[0])
+    j = int(np.argmax(bad[i]))
+    where = f"line {lines[i]}" if lines is not None else f"{what} {i + 1}"
+    raise DataFormatError(f"{path}: {where}, field '{fields[j]}': expected |coordinate| <= {MAX_ABS_COORD_M:g} m, "
+                          f"found {xy[i, j]:.6g} m (an outlier or wrong units)")
+
+
 def finish(path: Path, frame: IntArray, agent_id: IntArray, pos: FloatArray, vel: FloatArray | None,
-           fps: float, source: str, *, lines: IntArray | None = None) -> Trajectories:
-    """Sort rows by (frame, agent_id), reject duplicates, fill velocities, build the table.
+           fps: float, source: str, *, lines: IntArray | None = None,
+           fields: Sequence[str] = ("x", "y")) -> Trajectories:
+    """Sort rows by (frame, agent_id), reject duplicates and outliers, fill velocities, build the table.
+
+    Choice (row order): rows may come in any order, e.g. interleaved recordings or a person's row
+    written after a later frame; they are sorted (stably), so each person's frames come out
+    increasing and the table equals that of the sorted file. Two rows for one (frame, agent) are
+    an error naming both lines: the formats have one sample per person and frame, and neither
+    row is more right than the other.
 
     Args:
         frame, agent_id: (N,) int64 in file order.
         pos: (N, 2) float64 metres; vel: (N, 2) m/s or ``None`` for finite differences.
         fps: frames per second of ``frame``; ``t = frame / fps``.
-        lines: (N,) source line numbers, used only in the duplicate-row message.
+        lines: (N,) source line numbers, for the messages.
+        fields: the file's fields that give ``pos``'s x and y, for the messages.
     Raises:
-        DataFormatError: two rows for the same (frame, agent).
+        DataFormatError: no rows, a coordinate beyond :data:`MAX_ABS_COORD_M`, or two rows for the
+            same (frame, agent).
     """
     from socialfg.data.kinematics import finite_difference_velocity
 
-    order = np.lexsort((agent_id, frame))
+    if len(frame) == 0:
+        raise DataFormatError(f"{path}: no data rows")
+    check_coordinates(path, pos, fields=fields, lines=lines)
+    order = np.lexsort((agent_id, frame))  # stable: equal keys keep their file order
     frame, agent_id, pos = frame[order], agent_id[order], pos[order]
-    if len(frame) > 1:
-        dup = np.flatnonzero((frame[1:] == frame[:-1]) & (agent_id[1:] == agent_id[:-1]))
-        if dup.size:
-            k = dup[0] + 1
-            where = f"line {lines[order[k]]}: " if lines is not None else ""
-            raise DataFormatError(f"{path}: {where}duplicate row for frame {frame[k]}, agent {agent_id[k]} "
-                                  f"(expected one row per frame and agent)")
+    _reject_duplicates(path, frame, agent_id, order, lines)
     t = frame / float(fps)
     vel = finite_difference_velocity(frame, t, agent_id, pos) if vel is None else vel[order]
     return Trajectories(frame, t, agent_id, pos, vel, float(fps), source)
+
+
+def _reject_duplicates(path: Path, frame: IntArray, agent_id: IntArray, order: IntArray,
+                       lines: IntArray | None) -> None:
+    """Raise at the first (frame, agent) of the sorted rows that has two rows, naming both lines
+    (the later one first, as the line at fault)."""
+    if len(frame) < 2:
+        return
+    dup = np.flatnonzero((frame[1:] == frame[:-1]) & (agent_id[1:] == agent_id[:-1]))
+    if dup.size == 0:
+        return
+    k = int(dup[0])
+    first, second = order[k], order[k + 1]  # file order: the sort is stable
+    if lines is not None:
+        where = f"line {lines[second]}: duplicate of line {lines[first]}"
+    else:
+        where = f"data row {second + 1}: duplicate of data row {first + 1}"
+    raise DataFormatError(f"{path}: {where} (frame {frame[k]}, agent {agent_id[k]}; "
+                          f"expected one row per frame and agent)")

@@ -26,7 +26,9 @@ def load_csv(path: str | Path, *, fps: float | None = None) -> Trajectories:
     Choice (frame rate): ``fps`` if given; else, with ``timestamp``,
     ``fps = median(frame step) / median(time step)`` over consecutive rows of each agent; else 1.0
     with a warning. ``t`` is always ``frame_id / fps`` (the table contract), so a timestamp offset
-    is not kept. Without ``vel_x, vel_y`` velocities are finite differences.
+    is not kept. Without ``vel_x, vel_y`` velocities are finite differences. Rows may come in any
+    order (e.g. grouped by agent, or interleaved); they are sorted by (frame_id, agent_id)
+    (:func:`~socialfg.data._table.finish`).
 
     Args:
         path: the CSV file.
@@ -34,8 +36,10 @@ def load_csv(path: str | Path, *, fps: float | None = None) -> Trajectories:
     Returns:
         Trajectories.
     Raises:
-        DataFormatError: missing/empty file, a missing required column, truncated rows, non-numeric
-            or non-finite values, duplicate (frame, agent) rows, inconsistent timestamps.
+        DataFormatError: missing/empty file, a header without rows, a missing required column,
+            truncated rows, non-numeric or non-finite values, duplicate (frame, agent) rows (naming
+            both lines), |pos_x| or |pos_y| beyond :data:`~socialfg.data._table.MAX_ABS_COORD_M`,
+            inconsistent timestamps.
         InputError: ``fps`` not > 0.
     """
     if fps is not None and not (np.isfinite(fps) and fps > 0):
@@ -60,7 +64,8 @@ def load_csv(path: str | Path, *, fps: float | None = None) -> Trajectories:
         fps = _csv_fps(p, frame, agent, get.get("timestamp"))
     pos = np.stack([get["pos_x"], get["pos_y"]], axis=1)
     vel = np.stack([get["vel_x"], get["vel_y"]], axis=1) if has_vel else None
-    return finish(p, frame, agent, pos, vel, fps, f"csv:{p}", lines=data_line_numbers(text, skip_lines=1))
+    return finish(p, frame, agent, pos, vel, fps, f"csv:{p}", lines=data_line_numbers(text, skip_lines=1),
+                  fields=("pos_x", "pos_y"))
 
 
 def _csv_fps(path: Path, frame: np.ndarray, agent: np.ndarray, ts: np.ndarray | None) -> float:

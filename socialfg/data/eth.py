@@ -20,7 +20,8 @@ def load_eth(path: str | Path) -> Trajectories:
     """Read an ETH ``obsmat.txt``: ``frame ped x z y vx vz vy`` (m, m/s; z columns unused).
 
     Positions are (x, y) and velocities (vx, vy) as given by the dataset authors; frame numbers are
-    kept, ``t = frame / fps``.
+    kept, ``t = frame / fps``. Rows may come in any order: they are sorted by (frame, ped)
+    (:func:`~socialfg.data._table.finish`), so an interleaved file gives the table of the sorted one.
 
     Choice: ``fps`` = (most common frame step inside a track) x 2.5 Hz, which is OpenTraj's "first
     frame-id difference x 2.5" on clean files (15 for seq_eth, 25 for seq_hotel) but is not fooled
@@ -32,7 +33,8 @@ def load_eth(path: str | Path) -> Trajectories:
         Trajectories in metres, world frame of the dataset.
     Raises:
         DataFormatError: missing/empty file, a row without 8 numbers, NaN/inf, non-integer ids,
-            duplicate (frame, ped) rows, or no frame step to infer the rate from.
+            duplicate (frame, ped) rows (naming both lines), |x| or |y| beyond
+            :data:`~socialfg.data._table.MAX_ABS_COORD_M`, or no frame step to infer the rate from.
     """
     p = Path(path)
     text = read_text(p, layout="8 columns: " + " ".join(ETH_COLUMNS))
@@ -41,7 +43,7 @@ def load_eth(path: str | Path) -> Trajectories:
     ped = as_int(p, data[:, 1], field="ped", text=text)
     fps = _eth_fps(p, frame, ped)
     lines = data_line_numbers(text)
-    return finish(p, frame, ped, data[:, [2, 4]], data[:, [5, 7]], fps, f"eth:{p}", lines=lines)
+    return finish(p, frame, ped, data[:, [2, 4]], data[:, [5, 7]], fps, f"eth:{p}", lines=lines, fields=("x", "y"))
 
 
 def _eth_fps(path: Path, frame: np.ndarray, ped: np.ndarray) -> float:

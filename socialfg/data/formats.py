@@ -46,6 +46,7 @@ def resolve_path(path: str | Path) -> Path:
 
 
 def _first_data_line(p: Path) -> str:
+    comments = False
     try:
         with open(p, encoding="utf-8") as fh:
             for _ in range(1000):
@@ -54,10 +55,13 @@ def _first_data_line(p: Path) -> str:
                     break
                 if line.strip() and not line.strip().startswith("#"):
                     return line.strip()
+                comments |= bool(line.strip())
     except UnicodeDecodeError as exc:
         raise DataFormatError(f"{p}: unknown format: not a text file") from exc
     except OSError as exc:
         raise DataFormatError(f"{p}: cannot read file ({exc.strerror})") from exc
+    if comments:
+        raise DataFormatError(f"{p}: no data rows (only '#' comments and blank lines), cannot detect the format")
     raise DataFormatError(f"{p}: empty file, cannot detect the format")
 
 

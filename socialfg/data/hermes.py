@@ -29,6 +29,7 @@ def load_hermes(path: str | Path) -> Trajectories:
     Raw Y runs along the corridor and X across it; as OpenTraj's ``load_bottleneck`` we set
     ``pos_x <- Y / 100`` and ``pos_y <- X / 100`` so the corridor lies along x and its cross-section
     spans ``y in [0, b_corridor]``. Z (head height) is not used. Velocities by finite differences.
+    Rows may come in any order; they are sorted by (FRAME, ID) (:func:`~socialfg.data._table.finish`).
 
     Args:
         path: a ``uo-*.txt`` or ``bo-*.txt`` file.
@@ -36,7 +37,8 @@ def load_hermes(path: str | Path) -> Trajectories:
         Trajectories in metres at 16 fps.
     Raises:
         DataFormatError: missing/empty file, rows without 5 numbers, NaN/inf, non-integer ids,
-            duplicate (frame, ID) rows.
+            duplicate (frame, ID) rows (naming both lines), a coordinate beyond
+            :data:`~socialfg.data._table.MAX_ABS_COORD_M` once in metres.
     """
     p = Path(path)
     text = read_text(p, layout="5 columns: " + " ".join(HERMES_COLUMNS) + " (cm)")
@@ -44,7 +46,8 @@ def load_hermes(path: str | Path) -> Trajectories:
     ped = as_int(p, data[:, 0], field="ID", text=text)
     frame = as_int(p, data[:, 1], field="FRAME", text=text)
     pos = np.stack([data[:, 3], data[:, 2]], axis=1) / CM_PER_M
-    return finish(p, frame, ped, pos, None, HERMES_FPS, f"hermes:{p}", lines=data_line_numbers(text))
+    return finish(p, frame, ped, pos, None, HERMES_FPS, f"hermes:{p}", lines=data_line_numbers(text),
+                  fields=("Y", "X"))  # the axis swap: pos_x comes from Y
 
 
 def corridor_width_m(path: str | Path) -> float:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from socialfg.data._table import read_text
+from socialfg.data._table import MAX_ABS_COORD_M, read_text
 from socialfg.errors import DataFormatError
 from socialfg.types import Obstacles
 
@@ -28,7 +28,8 @@ def load_map_xml(path: str | Path) -> Obstacles:
         Obstacles with ``segments`` (S, 2, 2) float64, metres, world frame (S may be 0).
     Raises:
         DataFormatError: missing/empty file, invalid XML (with its line), a ``Line`` lacking a
-            coordinate or with a non-numeric / non-finite one (with its line).
+            coordinate or with a non-numeric / non-finite one or one beyond
+            :data:`~socialfg.data._table.MAX_ABS_COORD_M` (with its line).
     """
     p = Path(path)
     text = read_text(p, layout="OpenTraj map.xml with <Line x1 y1 x2 y2> elements")
@@ -56,6 +57,9 @@ def load_map_xml(path: str | Path) -> Obstacles:
                 raise DataFormatError(f"{p}: {where}, field '{name}': expected a number, found {raw!r}") from exc
             if not np.isfinite(v):
                 raise DataFormatError(f"{p}: {where}, field '{name}': expected a finite number, found {raw!r}")
+            if abs(v) > MAX_ABS_COORD_M:  # a wall that long is sampled cell by cell by the walkable map
+                raise DataFormatError(f"{p}: {where}, field '{name}': expected |coordinate| <= {MAX_ABS_COORD_M:g} m, "
+                                      f"found {raw} (an outlier or wrong units)")
             vals.append(v)
         segs.append([[vals[0], vals[1]], [vals[2], vals[3]]])
         k += 1

@@ -91,7 +91,8 @@ def load_sdd(path: str | Path, *, scales_yaml: str | Path | None = None,
     Choice: image axes are kept (x right, y *down*), so the world frame is a mirror image of the
     ground; headings are still computed consistently from the velocities, and the robot simulation
     does not depend on handedness. Unlike OpenTraj we drop lost rows (they are extrapolated boxes
-    outside the camera view, not observations).
+    outside the camera view, not observations). Rows may come in any order; the kept ones are
+    sorted by (frame, track_id) (:func:`~socialfg.data._table.finish`).
 
     Args:
         path: the ``annotations.txt`` file.
@@ -101,7 +102,9 @@ def load_sdd(path: str | Path, *, scales_yaml: str | Path | None = None,
     Returns:
         Trajectories in metres (image axes), fps 30.
     Raises:
-        DataFormatError: missing/empty/garbled file or yaml, truncated rows, no scale entry.
+        DataFormatError: missing/empty/garbled file or yaml, truncated rows, no scale entry, no row
+            left after the filters, duplicate (frame, track_id) kept rows (naming both lines), a
+            box centre beyond :data:`~socialfg.data._table.MAX_ABS_COORD_M` once in metres.
         InputError: ``sampling_rate`` < 1.
     """
     if isinstance(sampling_rate, bool) or not isinstance(sampling_rate, (int, np.integer)) or sampling_rate < 1:
@@ -122,5 +125,9 @@ def load_sdd(path: str | Path, *, scales_yaml: str | Path | None = None,
     scale = sdd_scale(yaml_path, scene, video)
     centre = np.stack([(values[:, 1] + values[:, 3]) / 2, (values[:, 2] + values[:, 4]) / 2], axis=1)
     logger.debug("%s: %d of %d rows kept (scale %.6g m/px)", p, int(keep.sum()), len(keep), scale)
+    if not keep.any():  # else a scene without people, which fails far from the file
+        raise DataFormatError(f"{p}: no data rows left of {len(keep)}: expected rows with lost = 0, label in "
+                              f"{'any' if labels is None else list(labels)} and frame % {int(sampling_rate)} == 0")
+    # the outlier bound applies in metres, to the kept rows only (a dropped row is never used)
     return finish(p, frame[keep], track[keep], scale * centre[keep], None, SDD_FPS, f"sdd:{p}",
-                  lines=lines[keep])
+                  lines=lines[keep], fields=("xmin/xmax", "ymin/ymax"))

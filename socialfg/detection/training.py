@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from socialfg.atomic import atomic_path
 from socialfg.config import Config
 from socialfg.data import eligible_agents, training_part
 from socialfg.detection.cutouts import point_xy, scan_cutouts, to_polar_frame
@@ -332,14 +331,5 @@ def save_checkpoint(payload: dict[str, Any], path: str | Path) -> None:
     """Write a checkpoint atomically (temporary file in the same folder, then rename)."""
     import torch
 
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=p.name + ".", suffix=".tmp", dir=p.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         torch.save(payload, tmp)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; a shipped checkpoint must be world-readable
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -3,13 +3,13 @@
 JSON and CSV are the writers of :mod:`socialfg.io.writers` (one implementation for every command)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from socialfg.atomic import atomic_path
 from socialfg.io.writers import write_csv, write_json  # noqa: F401  (re-exported)
 
 
@@ -25,7 +25,6 @@ def write_rows_parquet(path: Path, rows: list[dict[str, Any]]) -> Path:
         for k in cols:
             cols[k].append(r.get(k))
     table = pa.table(cols) if rows else pa.table({"robot": pa.array([], pa.int64())})
-    tmp = path.with_name(f".{path.name}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
     return path

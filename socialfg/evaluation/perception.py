@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from socialfg.atomic import atomic_path
 from socialfg.detection.metrics import detection_scores
 from socialfg.simulation import PerceptionRecord
 from socialfg.tracking.io import write_mot_rows
@@ -57,11 +58,8 @@ class PerceptionLog:
         return "trk" if tracker == "vanilla" else f"trk_{tracker}"
 
     def save(self, path: Path) -> None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)  # as write_json: the folder may be new
-        tmp = path.with_name(path.name + ".tmp.npz")
-        np.savez_compressed(tmp, **self.arrays())
-        tmp.replace(path)
+        with atomic_path(path, ".npz") as tmp:
+            np.savez_compressed(tmp, **self.arrays())
 
     @staticmethod
     def load(path: Path) -> "PerceptionLog":
@@ -78,12 +76,13 @@ def track_rows(f: int, track_id: NDArray, pos: NDArray, score: NDArray) -> NDArr
     return np.column_stack([np.full(k, f), track_id, np.asarray(pos).reshape(k, 2), score])
 
 
-def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path, *, tracker: str = "vanilla") -> None:
+def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path, *, tracker: str = "vanilla") -> list[Path]:
     """One tracker's tracks per robot run: ``tracks/robot_<id>.txt`` (MOTChallenge style) and
     ``tracks.parquet``; for a tracker other than ``vanilla`` the names get ``_<tracker>``
     (``tracks/robot_<id>_fg.txt``, ``tracks_fg.parquet``). Logs without that tracker are skipped.
 
     MOT text layout: :mod:`socialfg.tracking.io` (conf 1 = confirmed, 0.5 = coasting).
+    Returns the files written.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -92,6 +91,7 @@ def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path, *, tracker:
     (out_dir / "tracks").mkdir(parents=True, exist_ok=True)
     cols: dict[str, list] = {"robot": [], "frame": [], "track_id": [], "x": [], "y": [], "conf": []}
     sfx = "" if tracker == "vanilla" else f"_{tracker}"
+    written: list[Path] = []
     for robot, log in logs.items():
         if tracker not in log.trackers():
             continue
@@ -99,17 +99,17 @@ def write_track_files(logs: dict[int, PerceptionLog], out_dir: Path, *, tracker:
         frames = np.asarray(a["frames"])
         trk = a[PerceptionLog.track_key(tracker)]
         fr = frames[trk[:, 0].astype(np.int64)] if len(trk) else np.zeros(0, np.int64)
-        write_mot_rows(out_dir / "tracks" / f"robot_{robot}{sfx}.txt", fr, trk[:, 1].astype(np.int64), trk[:, 2:4],
-                       trk[:, 4])
+        written.append(write_mot_rows(out_dir / "tracks" / f"robot_{robot}{sfx}.txt", fr, trk[:, 1].astype(np.int64),
+                                      trk[:, 2:4], trk[:, 4]))
         cols["robot"] += [robot] * len(fr)
         cols["frame"] += fr.tolist()
         cols["track_id"] += trk[:, 1].astype(np.int64).tolist()
         cols["x"] += trk[:, 2].tolist()
         cols["y"] += trk[:, 3].tolist()
         cols["conf"] += trk[:, 4].tolist()
-    tmp = out_dir / f".tracks{sfx}.parquet.tmp"
-    pq.write_table(pa.table(cols), tmp)
-    tmp.replace(out_dir / f"tracks{sfx}.parquet")
+    with atomic_path(out_dir / f"tracks{sfx}.parquet") as tmp:
+        pq.write_table(pa.table(cols), tmp)
+    return [out_dir / f"tracks{sfx}.parquet", *written]
 
 
 def _split(rows: NDArray, n: int) -> list[NDArray]:

@@ -13,12 +13,10 @@ Ground truth enters only here, for scoring (and, on the *training* split, to fit
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +27,7 @@ from socialfg.config import Config, to_dict
 from socialfg.data import eligible_agents, evaluation_part, training_part, validation_part
 from socialfg.data import eligible_agents as eligible_robots  # noqa: F401  (old name)
 from socialfg.errors import InputError
-from socialfg.evaluation.io import write_json
+from socialfg.evaluation.executor import Backend, run_tasks
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import (
     hidden_match_counts,
@@ -91,6 +89,7 @@ class EvaluationResult:
     model: SocialModel | None = None
     per_robot: list[dict[str, Any]] = field(default_factory=list)
     perception: dict[int, PerceptionLog] = field(default_factory=dict)
+    config: Config | None = None  # the resolved config of the run (its methods included)
 
 
 def select_robots(test: Trajectories, *, n: int | None, ids: list[int] | None, cfg: Config,
@@ -108,14 +107,6 @@ def select_robots(test: Trajectories, *, n: int | None, ids: list[int] | None, c
         raise InputError(f"{source}: no test-split person is observed for {cfg.evaluation.min_robot_duration_s} s")
     n = min(n or cfg.evaluation.robots, len(elig))
     return sorted(int(i) for i in rng.choice(elig, size=n, replace=False))
-
-
-CACHE_VERSION = 5  # bump when the cached per-robot files change layout
-
-
-def _config_hash(cfg: Config, extra: dict[str, Any]) -> str:
-    blob = json.dumps({"cfg": to_dict(cfg), "cache_version": CACHE_VERSION, **extra}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def _xent_label(obs: FrameObservation, hidden: NDArray, *, cfg: Config) -> tuple[NDArray, NDArray]:
@@ -354,34 +345,68 @@ def _reliability_summary(acc: NDArray) -> dict[str, Any]:
             "predicted": per(sq), "frequency": per(pos), "occupancy": per(occ)}
 
 
+@dataclass(frozen=True)
+class _RobotJob:
+    """What every robot of a run shares (sent to each worker once; see :mod:`.executor`)."""
+
+    traj: Trajectories
+    scene: Scene
+    model: SocialModel
+    cfg: Config
+    methods: tuple[str, ...]
+    split_frame: int
+    end_frame: int
+    pcf_model: PcfModel | None
+
+
+def _robot_task(job: _RobotJob, task: tuple[int, np.random.Generator]):
+    """One robot of :func:`evaluate` on any backend (module-level: pickled by reference)."""
+    rid, rng = task
+    return evaluate_robot(job.traj, job.scene, rid, job.model, cfg=job.cfg, methods=job.methods, rng=rng,
+                          split_frame=job.split_frame, end_frame=job.end_frame, pcf_model=job.pcf_model)
+
+
 def evaluate(
     scene: Scene,
     *,
     cfg: Config,
-    methods: tuple[str, ...] = ("vanilla", "ties"),
+    methods: tuple[str, ...] | None = None,
     n_robots: int | None = None,
     robot_ids: list[int] | None = None,
     model: SocialModel | None = None,
     progress: Progress = _no_progress,
     cache_dir: Path | None = None,
+    backend: Backend | None = None,
 ) -> EvaluationResult:
     """Learn (or take) a social model on the training split and evaluate robots of the test split.
 
     Args:
         scene: the loaded dataset.
         cfg: configuration (its ``seed`` makes the run deterministic).
-        methods: subset of ``METHODS``.
+        methods: subset of ``METHODS`` (default: ``cfg.evaluation.methods``).
         n_robots / robot_ids: how many robots to draw (seeded), or which ids.
         model: a model to use instead of learning one from the training split.
-        progress: progress-bar factory (see ``Progress``).
-        cache_dir: if given, per-robot results are stored there and reused by a rerun with the same
-            config and model (resume after an interruption).
+        progress: progress-bar factory (see ``Progress``): frames in a serial run, robots in a
+            parallel one.
+        cache_dir: if given, each robot's result is stored there (atomically) as soon as it is
+            done, and reused by a rerun whose key (:func:`.cache.run_key`: data contents, model,
+            detector, code, config) is the same (resume after an interruption).
+        backend: where the robots run (:class:`.executor.Backend`; default this process). Each
+            robot has its own random stream: results do not depend on the backend.
     Returns:
         EvaluationResult with the ``summary.json`` content, per-row records and a report example.
     """
+    from socialfg.config import check_config
+    from socialfg.evaluation import cache as rcache
+
+    methods = tuple(cfg.evaluation.methods if methods is None else methods)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise InputError(f"unknown method(s) {', '.join(unknown)}; choose from {', '.join(METHODS)}")
+    if not methods:
+        raise InputError(f"no method to evaluate; choose from {', '.join(METHODS)}")
+    cfg = check_config(replace(cfg, evaluation=replace(cfg.evaluation, methods=methods)))  # what the run did
+    backend = backend or Backend()
     root = np.random.default_rng(cfg.seed)
     r_model, r_robots, r_eval = root.spawn(3)
     traj = scene.trajectories
@@ -393,8 +418,8 @@ def evaluate(
     end_frame = int(test.frame.max()) + 1
     robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
     if model is None and ("ties" in methods or "fg" in methods or "fg_offline" in methods):
-        model = learn_model(train, scene, cfg=cfg, rng=r_model, progress=progress,
-                            validation=validation_part(traj, cfg.data))
+        model = rcache.cached_model(cache_dir, cfg, scene, lambda: learn_model(
+            train, scene, cfg=cfg, rng=r_model, progress=progress, validation=validation_part(traj, cfg.data)))
     elif model is None:
         model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())
     pcf_model = None
@@ -402,11 +427,41 @@ def evaluate(
         pcf_model = model.pcf if model.pcf is not None else learn_pcf(
             train, cfg=cfg.pcf, cells_per_m=cfg.sensing.cells_per_m, walkable_dilate_m=cfg.imputation.walkable_dilate_m,
             obstacles=scene.obstacles)
-    key = _config_hash(cfg, {"methods": list(methods), "path": scene.path,
-                             "calib": [model.calibration.a, model.calibration.b, model.calibration.gate_min_density,
-                                       *model.calibration.context]})
-    total = sum(len(eval_frames(traj, r, cfg=cfg, split_frame=split_frame, end_frame=end_frame)) for r in robots)
-    advance = progress("evaluate", total)
+    key = rcache.run_key(cfg, methods=methods, scene=scene, model=model, pcf_model=pcf_model)
+    robot_rngs = r_eval.spawn(len(robots))
+    results: dict[int, tuple] = {}
+    todo = []
+    for i, (rid, rr) in enumerate(zip(robots, robot_rngs)):
+        hit = rcache.load_entry(cache_dir, rid, key) if cache_dir is not None else None
+        if hit is not None:
+            results[i] = (hit[0], hit[1], None, hit[2])
+        else:
+            todo.append(i)
+    job = _RobotJob(traj, scene, model, cfg, methods, split_frame, end_frame, pcf_model)
+    if backend.parallel:
+        advance = progress("robots", len(robots))
+        advance(len(robots) - len(todo))
+    else:
+        frames_of = {i: len(eval_frames(traj, robots[i], cfg=cfg, split_frame=split_frame, end_frame=end_frame))
+                     for i in range(len(robots))}
+        advance = progress("evaluate", sum(frames_of.values()))
+        advance(sum(frames_of[i] for i in results))
+
+    def finished(k: int, result: tuple) -> None:
+        i = todo[k]
+        results[i] = result
+        if cache_dir is not None:
+            rcache.store_entry(cache_dir, robots[i], key, result[0], result[1], result[3])
+        advance(1 if backend.parallel else result[1]["n_frames"])
+
+    run_tasks(_robot_task, job, [(robots[i], robot_rngs[i]) for i in todo], backend=backend, on_result=finished)
+    res = _assemble(scene, cfg, methods, model, robots, [results[i] for i in range(len(robots))])
+    return replace(res, config=cfg)
+
+
+def _assemble(scene: Scene, cfg: Config, methods: tuple[str, ...], model: SocialModel, robots: list[int],
+              results: list[tuple]) -> EvaluationResult:
+    """The run's summary from its robots' results, in robot order (independent of how they ran)."""
     rows: list[dict[str, Any]] = []
     occluded: list[float] = []
     timing: dict[str, list[float]] = {}
@@ -414,23 +469,7 @@ def evaluate(
     per_robot = []
     reliab = np.zeros((4, len(RELIABILITY_BINS) - 1))
     logs: list[PerceptionLog] = []
-    robot_rngs = r_eval.spawn(len(robots))
-    for rid, rr in zip(robots, robot_rngs):
-        cache = cache_dir / f"robot_{rid}_{key}.json" if cache_dir is not None else None
-        pcache = cache.with_suffix(".npz") if cache is not None else None
-        if cache is not None and cache.exists() and pcache.exists():
-            data = json.loads(cache.read_text())
-            r_rows, extra, ex = data["rows"], data["extra"], None
-            plog = PerceptionLog.load(pcache)
-            advance(extra["n_frames"])
-        else:
-            r_rows, extra, ex, plog = evaluate_robot(traj, scene, rid, model, cfg=cfg, methods=methods, rng=rr,
-                                                     split_frame=split_frame, end_frame=end_frame, advance=advance,
-                                                     pcf_model=pcf_model)
-            if cache is not None:
-                cache.parent.mkdir(parents=True, exist_ok=True)
-                plog.save(pcache)
-                write_json(cache, {"rows": r_rows, "extra": extra})
+    for rid, (r_rows, extra, ex, plog) in zip(robots, results):
         logs.append(plog)
         rows.extend(r_rows)
         occluded.extend(extra["occluded"])

@@ -422,11 +422,11 @@ class PcfModel:
 
     def save(self, path: str | Path) -> None:
         """Write an ``.npz`` (temp file then rename)."""
-        p = Path(path)
-        tmp = p.with_name(p.name + ".tmp.npz")
-        np.savez_compressed(tmp, r=self.r, g=self.g, scalars=np.array(
-            [self.density, self.count_mean, self.count_std, self.sigma_m, self.n_frames], dtype=np.float64))
-        tmp.replace(p)
+        from socialfg.atomic import atomic_path
+
+        with atomic_path(path, ".npz") as tmp:
+            np.savez_compressed(tmp, r=self.r, g=self.g, scalars=np.array(
+                [self.density, self.count_mean, self.count_std, self.sigma_m, self.n_frames], dtype=np.float64))
 
     @staticmethod
     def load(path: str | Path) -> "PcfModel":

@@ -21,6 +21,10 @@ from socialfg.types import GridSpec, Obstacles, WalkableMap
 
 logger = logging.getLogger(__name__)
 
+# Cells of a walkable grid at most: 1 km x 1 km at 8 cells/m (64 MB of bool; the largest bundled
+# scene, SDD hyang, needs 2.2e5). A larger extent means an outlier position or wrong units.
+MAX_GRID_CELLS = 64_000_000
+
 
 def wall_cells(grid: GridSpec, obstacles: Obstacles) -> NDArray:
     """(H, W) bool: cells a wall segment passes through (segments sampled every quarter cell)."""
@@ -64,6 +68,11 @@ def walkable_map(positions: NDArray, *, cells_per_m: float = 4.0, dilate_m: floa
     lo = p.min(axis=0) - margin
     hi = p.max(axis=0) + margin
     shape = (int(math.ceil((hi[1] - lo[1]) * cells_per_m)), int(math.ceil((hi[0] - lo[0]) * cells_per_m)))
+    n = shape[0] * shape[1]
+    if n > MAX_GRID_CELLS:  # an outlier position, not a walkable area: refuse before allocating it
+        raise InputError(f"walkable_map: positions span {hi[0] - lo[0]:.4g} m x {hi[1] - lo[1]:.4g} m, a "
+                         f"{shape[0]} x {shape[1]} grid at {cells_per_m:g} cells/m ({n:.3g} cells, more than "
+                         f"{MAX_GRID_CELLS:.3g}); is a position an outlier?")
     grid = GridSpec(lo, cells_per_m, shape)
     iy, ix, inside = grid.to_index(p)
     mask = np.zeros(shape, dtype=bool)

@@ -24,7 +24,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from socialfg.atomic import atomic_path
 from socialfg.errors import InputError, ShapeError
 
 if TYPE_CHECKING:
@@ -176,16 +176,8 @@ def write_pedpy_txt(path: str | os.PathLike, table: Mapping[str, Any], *, frame_
     body = "".join(f"{i}\t{f}\t{xv!r}\t{yv!r}\t0\n"
                    for i, f, xv, yv in zip(ids.tolist(), frame.tolist(), x.tolist(), y.tolist()))
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(_header(fr))
-            fh.write(body)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(out) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(_header(fr))
+        fh.write(body)
     logger.debug("wrote %d PedPy rows to %s", len(ids), out)
     return out

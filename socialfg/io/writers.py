@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from socialfg.atomic import atomic_path  # noqa: F401  (re-exported)
 from socialfg.types import Hypothesis, OccupancyGrid, Tracks, TrackStatus
 
 STATE_NAMES = {TrackStatus.CONFIRMED: "seen", TrackStatus.BRIDGED: "bridged", TrackStatus.COASTING: "coasting",
@@ -32,21 +32,6 @@ TRACK_COLUMNS = ("scan_index", "t", "track_id", "x", "y", "vx", "vy", "cov_xx", 
                  "cov_vxvx", "cov_vyvy", "state")
 HYPOTHESIS_COLUMNS = ("scan_index", "t", "rank", "h", "virtual", "x", "y", "vx", "vy", "cov_xx", "cov_xy",
                       "cov_yy", "error")
-
-
-@contextmanager
-def atomic_path(path: str | Path, suffix: str = ""):
-    """Yield a temporary sibling of ``path`` to write; rename it over ``path`` on success, remove
-    it on failure. ``suffix`` keeps an extension some writers insist on (``.npz``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{suffix}")
-    try:
-        yield tmp
-        tmp.replace(path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def _json_default(o: Any) -> Any:

@@ -29,7 +29,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,6 +42,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 from numpy.typing import NDArray
 
+from socialfg.atomic import atomic_path
 from socialfg.errors import InputError, ShapeError
 from socialfg.plotting.report import save_figure
 from socialfg.plotting.scene import (
@@ -360,17 +360,8 @@ def render_frames(frames: Iterable[AnimationFrame], *, obstacles: Obstacles | No
 def _atomic_path(out: Path) -> Iterator[Path]:
     """A temp path beside ``out`` with the same suffix (ffmpeg picks the container from it),
     renamed over ``out`` on success and removed on any failure."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=f".tmp{out.suffix}", dir=out.parent)
-    os.close(fd)
-    tmp = Path(name)
-    try:
+    with atomic_path(out, out.suffix) as tmp:
         yield tmp
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; animations are for sharing
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _write_mp4(path: Path, images: Iterator[NDArray[np.uint8]], fps: float) -> int:

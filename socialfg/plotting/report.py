@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
+from socialfg.atomic import atomic_path
 from socialfg.errors import InputError, ShapeError, SocialfgError
 from socialfg.plotting.occupancy import plot_hypothesis, plot_occupancy
 from socialfg.plotting.scene import plot_robot_view
@@ -167,17 +167,9 @@ def save_figure(fig: Figure, path: str | os.PathLike, *, dpi: float = 100) -> Pa
         The path written.
     """
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
     fmt = out.suffix.lstrip(".").lower() or "png"
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, dpi=dpi)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; figures are for sharing
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(out) as tmp, open(tmp, "wb") as fh:
+        fig.savefig(fh, format=fmt, dpi=dpi)
     log.debug("wrote %s", out)
     return out
 
@@ -295,15 +287,7 @@ def write_gif(frames: Sequence[Callable[[], Figure] | ArrayLike], path: str | os
             raise ShapeError(f"write_gif: frame {k}: expected size {rgb[0].shape}, found {a.shape}")
     images = [Image.fromarray(a) for a in rgb]
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            images[0].save(fh, format="GIF", save_all=True, append_images=images[1:],
-                           duration=int(round(1000.0 / fps)), loop=0)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(out) as tmp, open(tmp, "wb") as fh:
+        images[0].save(fh, format="GIF", save_all=True, append_images=images[1:],
+                       duration=int(round(1000.0 / fps)), loop=0)
     return out

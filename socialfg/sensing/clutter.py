@@ -45,6 +45,7 @@ log = logging.getLogger(__name__)
 
 MARGIN_M: Final = 1.0  # scene extent: the trajectories' bounding box grown by this (m)
 POOL: Final = 4000  # uniform candidate points: free-area estimate and anchor pool
+MAX_OBJECTS: Final = 100_000  # 1 km^2 of floor at the densest realistic clutter; more = an outlier position
 EDGE_SCALE_M: Final = 1.0  # anchor weight exp(-d / this): objects prefer walls and walkway edges
 MAX_TRIES: Final = 30  # geometry draws per object before it is given up
 GAP_M: Final = 0.05  # least gap between two objects' bounding circles, and a free object and a wall (m)
@@ -293,6 +294,12 @@ def clutter_layout(traj: Trajectories, obstacles: Obstacles, *, cfg: SensingConf
         free &= ~_crosses_wall(pts[nearest], pool, walls)
     area = float(np.prod(hi - lo)) * float(free.mean())
     n_objects = int(np.rint(cfg.clutter_per_100m2 * area / 100.0))
+    if n_objects > MAX_OBJECTS:  # 1 km^2 of furnished floor: an outlier position stretched the extent
+        from socialfg.errors import InputError
+
+        raise InputError(f"clutter_layout: the trajectories span {hi[0] - lo[0]:.4g} m x {hi[1] - lo[1]:.4g} m, "
+                         f"{n_objects} clutter objects at {cfg.clutter_per_100m2:g} per 100 m^2 (more than "
+                         f"{MAX_OBJECTS}); is a position an outlier?")
     if n_objects == 0 or not free.any():
         return ClutterLayout()
 

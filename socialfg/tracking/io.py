@@ -21,7 +21,6 @@ never leaves a half-written file under the final name.
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -29,6 +28,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from socialfg.atomic import atomic_path
 from socialfg.errors import DataFormatError, InputError
 from socialfg.types import Tracks, TrackStatus
 
@@ -78,11 +78,6 @@ def tracks_table(tracks: Sequence[Tracks], *, frames: Sequence[int] | None = Non
     }
 
 
-def _tmp(path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    return path.with_name(f".{path.name}.tmp")
-
-
 def write_mot_tracks(path: str | Path, tracks: Sequence[Tracks], *,
                      frames: Sequence[int] | None = None) -> Path:
     """Write tracks as MOTChallenge-style text (layout in the module docstring), atomically.
@@ -122,9 +117,8 @@ def write_mot_rows(path: str | Path, frame: np.ndarray, track_id: np.ndarray, po
         for f, i, x, y, c in zip(np.asarray(frame).tolist(), np.asarray(track_id).tolist(), pos[:, 0].tolist(),
                                  pos[:, 1].tolist(), np.asarray(conf, dtype=np.float64).tolist())
     ]
-    tmp = _tmp(path)
-    tmp.write_text("".join(line + "\n" for line in lines))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(line + "\n" for line in lines))
     return path
 
 
@@ -188,9 +182,8 @@ def write_parquet_tracks(path: str | Path, tracks: Sequence[Tracks], *,
     path = Path(path)
     tab = tracks_table(tracks, frames=frames)
     table = pa.table({k: tab[k] for k in PARQUET_COLUMNS}, schema=_SCHEMA)
-    tmp = _tmp(path)
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
     return path
 
 

@@ -1,0 +1,179 @@
+"""What a user gets when a run is killed, run twice at once, or pointed at a bad place: a resumed run
+equal to an uninterrupted one, a lock, one-line errors with exit code 2 before any computing, and
+output folders that hold only what the last run wrote."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from socialfg.io.outdir import OutputLock
+
+HERMES = "data/raw/HERMES/Corridor-1D/uo-050-180-180.txt"
+FAST = ["--robots", "3", "--max-frames", "3", "--hypotheses", "2", "--seed", "2", "--detector", "geometric"]
+TIMING_KEYS = {"timing_ms", "wall_time_s", "timing"}
+
+
+def run_cli(*args, cwd, **kw):
+    return subprocess.run([sys.executable, "-m", "socialfg.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          **kw)
+
+
+def _summary(out: Path) -> dict:
+    def strip(d):
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if k not in TIMING_KEYS}
+        return [strip(v) for v in d] if isinstance(d, list) else d
+    return json.dumps(strip(json.loads((out / "summary.json").read_text())), sort_keys=True)  # NaN == NaN as text
+
+
+def _one_line_error(r, *needles):
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.startswith("socialfg:")]
+    assert len(lines) == 1 and lines[0].startswith("socialfg: error:"), r.stderr
+    for n in needles:
+        assert n in lines[0], lines[0]
+    return lines[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
+def test_a_killed_run_resumes_to_the_uninterrupted_summary(tmp_path, repo_root, sig):
+    whole = tmp_path / "whole"
+    r = run_cli("-q", "evaluate", "--data", HERMES, *FAST, "--no-figures", "--out", str(whole), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "socialfg.cli", "-q", "evaluate", "--data", HERMES, *FAST,
+                             "--no-figures", "--out", str(out)], cwd=repo_root, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 600
+    while time.time() < deadline and not list((out / "cache").glob("robot_*.json")):
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    proc.wait(timeout=60)
+    assert not (out / "summary.json").exists()  # killed before the end
+    done = len(list((out / "cache").glob("robot_*.json")))
+    assert 1 <= done < 3
+    r = run_cli("-q", "evaluate", "--data", HERMES, *FAST, "--no-figures", "--out", str(out), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert _summary(out) == _summary(whole)
+    assert not list(out.rglob("*.tmp*"))  # no temporary file left behind
+
+
+def test_a_second_run_on_the_same_out_refuses(tmp_path, repo_root):
+    out = tmp_path / "busy"
+    out.mkdir()
+    with OutputLock(out):
+        r = run_cli("evaluate", "--data", HERMES, *FAST, "--out", str(out), cwd=repo_root)
+    _one_line_error(r, "another socialfg run", str(os.getpid()))
+    assert not (out / "summary.json").exists()
+
+
+def test_the_lock_goes_with_a_killed_holder(tmp_path):
+    out = tmp_path / "o"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from socialfg.io.outdir import OutputLock;"
+                               f"l = OutputLock({str(out)!r}).__enter__(); print('held', flush=True); time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    from socialfg.errors import InputError
+
+    with pytest.raises(InputError, match=str(holder.pid)):
+        OutputLock(out).__enter__()
+    holder.kill()
+    holder.wait()
+    with OutputLock(out):
+        pass
+
+
+@pytest.mark.parametrize("case", ["file", "unwritable"])
+def test_bad_out_fails_before_computing(tmp_path, repo_root, case):
+    if case == "file":
+        out = tmp_path / "a_file"
+        out.write_text("x")
+        needle = "existing file"
+    else:
+        parent = tmp_path / "ro"
+        parent.mkdir()
+        parent.chmod(0o500)
+        out = parent / "o"
+        if os.geteuid() == 0:  # root writes anywhere but in /proc
+            out = Path("/proc/socialfg-test/o")
+        needle = "cannot create"
+    t0 = time.time()
+    r = run_cli("evaluate", "--data", HERMES, "--out", str(out), cwd=repo_root)
+    _one_line_error(r, "--out", needle)
+    assert time.time() - t0 < 30  # no model was learned first
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["evaluate", "--data", HERMES, "--seed", "-1", "--out", "{tmp}/o"], "seed"),
+    (["occlusion", "--data", HERMES, "--robots", "-1"], "--robots"),
+    (["evaluate", "--data", HERMES, "--methods", "vanilla,magic", "--out", "{tmp}/o"], "magic"),
+    (["evaluate", "--data", HERMES, "--workers", "0", "--out", "{tmp}/o"], "--workers"),
+    (["evaluate", "--data", HERMES, "--backend", "dask", "--out", "{tmp}/o"], "--scheduler"),
+], ids=["seed", "occlusion-robots", "method", "workers", "dask-without-scheduler"])
+def test_user_mistakes_are_one_line(tmp_path, repo_root, args, needle):
+    r = run_cli(*[a.replace("{tmp}", str(tmp_path)) for a in args], cwd=repo_root)
+    _one_line_error(r, needle)
+
+
+@pytest.mark.parametrize("content", [b"", b"PK\x03\x04truncated", b"just some text\n"], ids=["empty", "truncated", "text"])
+def test_a_bad_ties_file_is_one_line(tmp_path, repo_root, content):
+    bad = tmp_path / "model.npz"
+    bad.write_bytes(content)
+    r = run_cli("evaluate", "--data", HERMES, "--ties", str(bad), "--out", str(tmp_path / "o"), cwd=repo_root)
+    line = _one_line_error(r, "model.npz")
+    assert "allow_pickle" not in line
+
+
+def test_a_corrupted_cache_entry_is_a_miss(tmp_path, repo_root):
+    out = tmp_path / "o"
+    args = ["-q", "evaluate", "--data", HERMES, *FAST, "--robots", "1", "--methods", "vanilla", "--no-figures",
+            "--out", str(out)]
+    assert run_cli(*args, cwd=repo_root).returncode == 0
+    first = _summary(out)
+    for f in (out / "cache").glob("robot_*"):
+        f.write_bytes(f.read_bytes()[: len(f.read_bytes()) // 2])
+    r = run_cli(*args, cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert "unreadable" in r.stderr
+    assert _summary(out) == first
+
+
+@pytest.mark.slow
+def test_a_rerun_lists_and_keeps_only_what_it_wrote(tmp_path, repo_root):
+    out = tmp_path / "o"
+    base = ["-q", "evaluate", "--data", HERMES, "--max-frames", "2", "--hypotheses", "2", "--seed", "2",
+            "--detector", "geometric", "--methods", "vanilla,ties", "--out", str(out)]
+    r = run_cli(*base, "--robots", "2", cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert (out / "report.png").exists() and "report.png" in r.stdout
+    first_robots = json.loads((out / "summary.json").read_text())["robots"]
+    r = run_cli(*base, "--robot-ids", str(first_robots[0]), "--no-figures", cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert not (out / "report.png").exists() and not (out / "mse_per_robot.png").exists()
+    assert "report.png" not in r.stdout
+    assert sorted(p.name for p in (out / "tracks").glob("*.txt")) == [f"robot_{first_robots[0]}.txt"]
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["methods"] == ["vanilla", "ties"] == cfg["config"]["evaluation"]["methods"]
+
+
+@pytest.mark.slow
+def test_config_json_records_the_ties_model(tmp_path, repo_root):
+    model = repo_root / "socialfg/models/default.npz"
+    out = tmp_path / "o"
+    r = run_cli("-q", "evaluate", "--data", HERMES, *FAST, "--robots", "1", "--ties", str(model), "--no-figures",
+                "--out", str(out), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    rec = json.loads((out / "config.json").read_text())["model"]
+    assert rec["path"] == str(model.resolve()) and len(rec["sha256_16"]) == 16
+    assert rec["theta_bins"] > 0 and "calibration" in rec and "provenance" in rec
