@@ -12,23 +12,25 @@ Per method: MSE, MSE on unseen cells, cross-entropy of the occupancy map on the 
 r_nav, hidden-person recall and precision, run time per frame; the ties' reliability diagram.
 Writes ``fig_mse.png`` (MSE per robot), ``fig_mse.csv`` (per robot and method), ``fig_reliability.png``,
 ``table.json`` / ``table.md`` (the README table), one ``summary_<dataset>.json`` per run and
-``config.json``. Runtime: about 30 minutes in one process; datasets are resumable and can run in parallel
-processes (``--datasets`` into the same ``--out``; the last to finish writes the full report). ``--quick``: 2 robots,
-6 frames, 1 dataset per family.
+``config.json``. Runtime: about 30 minutes in one process; datasets are resumable (per robot) and run in
+parallel with ``--workers N`` (local processes, one dataset per task) or ``--scheduler ADDRESS`` (a Dask
+cluster); the results do not depend on it. ``--quick``: 2 robots, 6 frames, 1 dataset per family.
 
-    python experiments/fig_mse.py --out results/figures/fig_mse
+    python experiments/fig_mse.py --out results/figures/fig_mse --workers 2
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from socialfg.config import load_config, merge_config, to_dict
+from socialfg.config import Config, load_config, merge_config, to_dict
 from socialfg.data import load_scene
+from socialfg.evaluation.executor import Backend, run_tasks
 from socialfg.evaluation.io import write_csv, write_json
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.evaluation.runner import evaluate
@@ -72,6 +74,44 @@ def tracking_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@dataclass(frozen=True)
+class DatasetJob:
+    cfg: Config
+    ungated: Config
+    robots: int
+    out: Path
+
+
+def run_dataset(job: DatasetJob, name: str) -> dict:
+    """One dataset of the figure (a task of :func:`socialfg.evaluation.executor.run_tasks`): the four
+    methods and the ungated ties on the same robots, its files into ``out/datasets``."""
+    cfg, out = job.cfg, job.out
+    done = out / "datasets"
+    slug = name.replace(" ", "_")
+    # 1. All four methods on the same robots, frames and detections (resumable per robot).
+    scene = load_scene(DATASETS[name], cfg=cfg.data)
+    res = evaluate(scene, cfg=cfg, methods=METHODS, n_robots=job.robots, cache_dir=out / "cache" / slug)
+    write_json(out / f"summary_{slug}.json", res.summary)
+    d_rows = [_row(name, res.summary, m, m) for m in METHODS]
+    # 2. The paper's ungated ties on the same robots.
+    res_u = evaluate(scene, cfg=job.ungated, methods=("ties",), robot_ids=res.summary["robots"],
+                     cache_dir=out / "cache" / f"{slug}-ungated")
+    d_rows.append(_row(name, res_u.summary, "ties_ungated", "ties"))
+    d_robot = [{"dataset": name, "robot": r["robot"], "density": r["density_mean"], "method": m, "mse": v["mse"]}
+               for r in res.per_robot for m, v in r["methods"].items()]
+    d_robot += [{"dataset": name, "robot": r["robot"], "density": r["density_mean"], "method": "ties_ungated",
+                 "mse": r["methods"]["ties"]["mse"]} for r in res_u.per_robot]
+    d_trk = [{"dataset": name, "tracker": trk, **sc,
+              "ms_per_frame": res.summary["timing_ms"].get("tracking" if trk == "vanilla" else f"tracking_{trk}", 0.0)}
+             for trk, sc in res.summary["tracking"].items()]
+    for rid, log in res.perception.items():
+        log.save(done / f"{slug}_perception_robot{rid}.npz")
+    write_json(done / f"{slug}.json", {"rows": d_rows, "per_robot": d_robot, "tracking": d_trk,
+                                       "reliability": res.summary["reliability"],
+                                       "gate_min_density": res.summary["model"]["calibration"]["gate_min_density"]})
+    return {name: {r["method"]: round(r["mse"], 5) for r in d_rows}}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", type=Path, default=None)
@@ -83,43 +123,27 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/figures/fig_mse"))
     ap.add_argument("--quick", action="store_true", help="2 robots, 6 frames, H = 3, uo-180 and seq_eth")
     ap.add_argument("--rerun", action="store_true", help="recompute datasets already finished in --out")
+    ap.add_argument("--workers", type=int, default=1, help="datasets in a local pool of N processes")
+    ap.add_argument("--scheduler", default=None, help="run the datasets on this dask.distributed scheduler")
     args = ap.parse_args(argv)
+    backend = Backend.of(args.workers, None, args.scheduler)
     robots, frames, hyps = (2, 6, 3) if args.quick else (args.robots, args.max_frames, args.hypotheses)
     cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": frames,
                                     "imputation.hypotheses": hyps})
     names = args.datasets.split(",") if args.datasets else DEFAULT
     if args.quick:
         names = ["HERMES uo-180-180-180", "ETH seq_eth"]
-    ungated = merge_config(cfg, {"imputation": {"gate": False}})
     args.out.mkdir(parents=True, exist_ok=True)
-    write_json(args.out / "config.json", {"seed": cfg.seed, "robots": robots, "config": to_dict(cfg)})
+    write_json(args.out / "config.json", {"seed": cfg.seed, "robots": robots, "config": to_dict(cfg),
+                                          "workers": args.workers, "backend": backend.kind})
     done = args.out / "datasets"
-    for name in names:
-        slug = name.replace(" ", "_")
-        if (done / f"{slug}.json").exists() and any(done.glob(f"{slug}_perception_robot*.npz")) and not args.rerun:
-            continue  # finished by an earlier (or a parallel) run; its perception logs are not committed
-        # 1. All four methods on the same robots, frames and detections (resumable per robot).
-        scene = load_scene(DATASETS[name], cfg=cfg.data)
-        res = evaluate(scene, cfg=cfg, methods=METHODS, n_robots=robots, cache_dir=args.out / "cache" / slug)
-        write_json(args.out / f"summary_{slug}.json", res.summary)
-        d_rows = [_row(name, res.summary, m, m) for m in METHODS]
-        # 2. The paper's ungated ties on the same robots.
-        res_u = evaluate(scene, cfg=ungated, methods=("ties",), robot_ids=res.summary["robots"],
-                         cache_dir=args.out / "cache" / f"{slug}-ungated")
-        d_rows.append(_row(name, res_u.summary, "ties_ungated", "ties"))
-        d_robot = [{"dataset": name, "robot": r["robot"], "density": r["density_mean"], "method": m, "mse": v["mse"]}
-                   for r in res.per_robot for m, v in r["methods"].items()]
-        d_robot += [{"dataset": name, "robot": r["robot"], "density": r["density_mean"], "method": "ties_ungated",
-                     "mse": r["methods"]["ties"]["mse"]} for r in res_u.per_robot]
-        d_trk = [{"dataset": name, "tracker": trk, **sc,
-                  "ms_per_frame": res.summary["timing_ms"].get("tracking" if trk == "vanilla" else f"tracking_{trk}", 0.0)}
-                 for trk, sc in res.summary["tracking"].items()]
-        for rid, log in res.perception.items():
-            log.save(done / f"{slug}_perception_robot{rid}.npz")
-        write_json(done / f"{slug}.json", {"rows": d_rows, "per_robot": d_robot, "tracking": d_trk,
-                                           "reliability": res.summary["reliability"],
-                                           "gate_min_density": res.summary["model"]["calibration"]["gate_min_density"]})
-        print(json.dumps({name: {r["method"]: round(r["mse"], 5) for r in d_rows}}), flush=True)
+    todo = [n for n in names if args.rerun or not (done / f"{n.replace(' ', '_')}.json").exists()
+            or not any(done.glob(f"{n.replace(' ', '_')}_perception_robot*.npz"))]
+    # finished by an earlier (or a parallel) run are skipped; each dataset is one task (model learning
+    # included), so the datasets run in parallel on the backend; results do not depend on it
+    job = DatasetJob(cfg, merge_config(cfg, {"imputation": {"gate": False}}), robots, args.out)
+    run_tasks(run_dataset, job, todo, backend=backend,
+              on_result=lambda i, r: print(json.dumps(r), flush=True))
     # The report covers every dataset finished so far, in the order of DATASETS.
     rows, per_robot, reliab, tracking = [], [], {}, []
     for name in DATASETS:

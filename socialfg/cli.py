@@ -259,7 +259,7 @@ FIGURES = EXPERIMENTS[:5]
 
 def cmd_experiment(args: argparse.Namespace) -> int:
     """Run experiments/<name>.py (found beside the installed package in a source checkout)."""
-    import importlib.util
+    import importlib
 
     from socialfg.errors import InputError
 
@@ -271,9 +271,9 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         raise InputError(f"unknown experiment {args.name!r}; choose from {', '.join(EXPERIMENTS)} or all")
     sys.path.insert(0, str(folder))
     for name in names:
-        spec = importlib.util.spec_from_file_location(f"socialfg_experiment_{name}", folder / f"{name}.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+        # imported by its own name from experiments/ (on sys.path): a parallel run's spawned workers
+        # import the script's task functions by that name
+        module = importlib.import_module(name)
         rc = module.main(list(args.script_args))
         if rc:
             return int(rc)

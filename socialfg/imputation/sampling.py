@@ -177,8 +177,9 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     var = cfg.sensor_sigma_m**2
     hyps: list[Hypothesis] = []
     fast = cfg.fast_kernel and HAVE_NUMBA and len(act) > 0
+    centres = grid.origin + (np.column_stack([ax, ay]) + 0.5) / cpm
+    kmax = cell_community(phi_act, centres, detections.pos, communities.labels)  # Alg. 1, line 23, per cell
     if fast:  # the compiled loop (socialfg.imputation.kernel): same arithmetic, same draws
-        kmax = np.argmax(phi_act, axis=0).astype(np.int64)  # argmax_k phi_k at each active cell (line 23)
         needed = np.unique(kmax)
         box_row = np.full(kk, -1, dtype=np.int64)
         box_row[needed] = np.arange(len(needed))
@@ -197,7 +198,7 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
             chosen = list(zip(ay[js].tolist(), ax[js].tolist(), ks.tolist()))
         else:
             chosen, err = _sample_numpy(g, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0, b_half,
-                                        a_half, state0.phi, tables, r_s2, cfg)
+                                        a_half, kmax, tables, r_s2, cfg)
         v = len(chosen)
         idx = np.array(chosen, dtype=np.int64).reshape(v, 3)
         pos = grid.origin + (idx[:, [1, 0]] + 0.5) / grid.cells_per_m
@@ -208,8 +209,40 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     return q0, hyps  # Alg. 1, line 27
 
 
+def cell_community(phi: NDArray, centres: NDArray, pos: NDArray, labels: NDArray) -> NDArray:
+    r"""The community a virtual agent at each cell joins, Alg. 1 line 23: :math:`\arg\max_k \phi_k(x)`.
+
+    Choice (the paper is silent on ties): :math:`\phi` is a soft kNN vote, so ties are common (three
+    voters of three communities give 1/3 each). A tie goes to the community of the nearest
+    detection (Euclidean) among the tied communities, not to the lowest label: labels follow the
+    order in which detections are listed, and the hypotheses must not (tests/property). An exact
+    tie in distance as well falls to the lower label.
+
+    Args:
+        phi: (K, N) territories at N cells.
+        centres: (N, 2) metres, the cells' centres.
+        pos: (M, 2) detections; labels: (M,) their communities (M = 0: the pseudo-community 0).
+    Returns:
+        (N,) int64 community per cell.
+    """
+    kmax = np.argmax(phi, axis=0).astype(np.int64) if len(phi) else np.zeros(phi.shape[1], np.int64)
+    if len(phi) < 2 or len(pos) == 0 or phi.shape[1] == 0:
+        return kmax
+    best = phi.max(axis=0)
+    tied = np.flatnonzero((phi == best).sum(axis=0) > 1)
+    if len(tied) == 0:
+        return kmax
+    labels = np.asarray(labels, dtype=np.int64)
+    for chunk in np.array_split(tied, max(1, len(tied) * len(pos) // 4_000_000 + 1)):  # bounded memory
+        d2 = ((centres[chunk, None, :] - pos[None, :, :]) ** 2).sum(axis=-1)  # (n, M)
+        eligible = phi[labels[None, :], chunk[:, None]] == best[chunk, None]
+        d2[~eligible] = np.inf
+        kmax[chunk] = labels[np.argmin(d2, axis=1)]
+    return kmax
+
+
 def _sample_numpy(g: np.random.Generator, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0,
-                  b_half, a_half, phi, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
+                  b_half, a_half, kmax, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
     """One hypothesis of Alg. 1 (lines 19-24) in numpy on the active cells: the reference loop that
     :func:`socialfg.imputation.kernel.sample_hypothesis` is held to. Returns (chosen (iy, ix, k),
     error)."""
@@ -233,7 +266,7 @@ def _sample_numpy(g: np.random.Generator, in_nav, ay, ax, ayx, L0, top, phi_half
         iy, ix = int(ay[j]), int(ax[j])
         err -= math.log(max(q[j], 1e-300))
         # Alg. 1, lines 22-23: add x_s to Z^{+(h)}, community argmax_k phi_k(x_s).
-        k = int(np.argmax(phi[:, iy, ix]))
+        k = int(kmax[j])
         chosen.append((iy, ix, k))
         # Alg. 1, line 24: update q (lines 6-17), only on the active cells the agent reaches.
         # Active cells are sorted by row, so rows iy-m..iy+m are one contiguous slice (views,
