@@ -17,3 +17,16 @@ DATASETS = {
     "UCY zara02": RAW / "UCY/zara02/annotation.vsp",
     "SDD hyang video7": RAW / "SDD/hyang/video7/annotations.txt",
 }
+
+
+def add_parallel_args(ap) -> None:
+    """``--workers N`` / ``--scheduler ADDRESS``: the robots of each evaluation run in parallel
+    (results equal to a serial run, :mod:`socialfg.evaluation.executor`)."""
+    ap.add_argument("--workers", type=int, default=1, help="robots in a local pool of N processes")
+    ap.add_argument("--scheduler", default=None, help="robots on this dask.distributed scheduler (tcp://host:8786)")
+
+
+def backend_of(args):
+    from socialfg.evaluation.executor import Backend
+
+    return Backend.of(args.workers, None, args.scheduler)

@@ -24,7 +24,7 @@ from socialfg.evaluation.io import write_json, write_rows_parquet
 from socialfg.evaluation.runner import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS  # noqa: E402
+from datasets import DATASETS, add_parallel_args, backend_of  # noqa: E402
 
 DEFAULT = list(DATASETS)
 ABLATIONS = {"no_ties": {"imputation": {"tie_evidence": False}},
@@ -42,7 +42,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/mse"))
     ap.add_argument("--quick", action="store_true", help="2 robots, 8 frames, H = 3")
     ap.add_argument("--no-ablations", action="store_true", help="only vanilla and ties (e.g. for configs/paper.toml)")
+    add_parallel_args(ap)
     args = ap.parse_args(argv)
+    backend = backend_of(args)
     robots, frames, hyp = (2, 8, 3) if args.quick else (args.robots, args.max_frames, args.hypotheses)
     cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": frames,
                                     "imputation.hypotheses": hyp})
@@ -52,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.time()
         scene = load_scene(DATASETS[name], cfg=cfg.data)
         slug = name.replace(" ", "_").replace("/", "_")
-        res = evaluate(scene, cfg=cfg, n_robots=robots, cache_dir=args.out / "cache" / slug)
+        res = evaluate(scene, backend=backend, cfg=cfg, n_robots=robots, cache_dir=args.out / "cache" / slug)
         res.summary["wall_time_s"] = round(time.time() - t0, 1)
         write_json(args.out / f"{slug}.json", res.summary)
         write_rows_parquet(args.out / f"{slug}.parquet", res.rows)
@@ -61,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         # tie product alone (the paper's evidence, calibrated, no context features).
         abl = {}
         for tag, over in ({} if args.no_ablations else ABLATIONS).items():
-            r_abl = evaluate(scene, cfg=merge_config(cfg, over), methods=("ties",), robot_ids=res.summary["robots"],
+            r_abl = evaluate(scene, backend=backend, cfg=merge_config(cfg, over), methods=("ties",), robot_ids=res.summary["robots"],
                              cache_dir=args.out / "cache" / f"{slug}-{tag}")
             write_json(args.out / f"{slug}-{tag}.json", r_abl.summary)
             abl[tag] = r_abl.summary["methods"]["ties"]["mse"]

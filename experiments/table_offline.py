@@ -23,7 +23,7 @@ from socialfg.evaluation.io import write_json
 from socialfg.evaluation.runner import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS  # noqa: E402
+from datasets import DATASETS, add_parallel_args, backend_of  # noqa: E402
 
 DENSE = ["HERMES uo-180-180-180", "HERMES uo-300-300-300", "HERMES bo-360-090-090"]
 METHODS = ("vanilla", "fg", "fg_offline")
@@ -64,7 +64,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-frames", type=int, default=20)
     ap.add_argument("--datasets", default=",".join(DENSE))
     ap.add_argument("--quick", action="store_true", help="2 robots x 8 frames on uo-180 only")
+    add_parallel_args(ap)
     args = ap.parse_args(argv)
+    backend = backend_of(args)
     over = {"evaluation.max_frames": 8 if args.quick else args.max_frames}
     if args.seed is not None:
         over["seed"] = args.seed
@@ -74,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         # 1. one dataset: model on its training split, the same test robots and frames for every method
         scene = load_scene(DATASETS[name], cfg=cfg.data)
-        res = evaluate(scene, cfg=cfg, methods=METHODS, n_robots=2 if args.quick else args.robots,
+        res = evaluate(scene, backend=backend, cfg=cfg, methods=METHODS, n_robots=2 if args.quick else args.robots,
                        cache_dir=args.out / "cache" / name.replace(" ", "_"))
         rows.append(row(name, res.summary))
         print(markdown(rows[-1:]), flush=True)

@@ -21,7 +21,7 @@ from socialfg.evaluation.io import write_json
 from socialfg.evaluation.runner import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS  # noqa: E402
+from datasets import DATASETS, add_parallel_args, backend_of  # noqa: E402
 
 DETECTORS = ("geometric", "learned")
 
@@ -38,7 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="config override, e.g. evaluation.split=validation (repeatable; for tuning runs)")
     ap.add_argument("--detectors", type=str, default=",".join(DETECTORS))
+    add_parallel_args(ap)
     args = ap.parse_args(argv)
+    backend = backend_of(args)
     extra = {}
     for kv in args.set:
         k, _, v = kv.partition("=")
@@ -57,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": frames,
                                             "detection.detector": det, "sensing.range_noise_std_m": 0.01,
                                             "sensing.dropout_prob": 0.01, **extra})
-            res = evaluate(scene, cfg=cfg, methods=("vanilla",), n_robots=robots,
+            res = evaluate(scene, backend=backend, cfg=cfg, methods=("vanilla",), n_robots=robots,
                            cache_dir=args.out / "cache" / f"{slug}-{det}")
             s = res.summary
             write_json(args.out / f"{slug}-{det}.json", s)

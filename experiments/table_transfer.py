@@ -40,7 +40,7 @@ from socialfg.learning import learn_pooled_model, with_scene_walkable
 from socialfg.types import SocialModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS, REPO  # noqa: E402
+from datasets import DATASETS, REPO, add_parallel_args, backend_of  # noqa: E402
 
 HERMES = [n for n in DATASETS if n.startswith("HERMES")]
 ETH_UCY = [n for n in DATASETS if n.startswith(("ETH", "UCY"))]
@@ -85,7 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/transfer"))
     ap.add_argument("--table-only", action="store_true",
                     help="only assemble transfer.md from the per-target rows already in --out (parallel runs)")
+    add_parallel_args(ap)
     args = ap.parse_args(argv)
+    backend = backend_of(args)
     cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": args.max_frames,
                                     "imputation.hypotheses": args.hypotheses})
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -105,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         sc = scene(target)
         slug = target.replace(" ", "_")
         t0 = time.time()
-        own = evaluate(sc, cfg=cfg, methods=methods if "own" in fg_models else tuple(m for m in methods if m != "fg"),
+        own = evaluate(sc, backend=backend, cfg=cfg, methods=methods if "own" in fg_models else tuple(m for m in methods if m != "fg"),
                        n_robots=args.robots, cache_dir=args.out / "cache" / slug)
         robots = own.summary["robots"]
         results = {"own": own.summary}
@@ -119,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             models["default"] = default
         for tag, model in models.items():
             meths = methods if tag in fg_models else tuple(m for m in methods if m != "fg")
-            res = evaluate(sc, cfg=cfg, methods=meths, robot_ids=robots, model=with_scene_walkable(model, sc, cfg=cfg),
+            res = evaluate(sc, backend=backend, cfg=cfg, methods=meths, robot_ids=robots, model=with_scene_walkable(model, sc, cfg=cfg),
                            cache_dir=args.out / "cache" / f"{slug}-{tag}")
             results[tag] = res.summary
         for tag, s in results.items():

@@ -25,7 +25,7 @@ from socialfg.learning import learn_pooled_model
 from socialfg.learning.model import with_scene_walkable
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS  # noqa: E402
+from datasets import DATASETS, add_parallel_args, backend_of  # noqa: E402
 from tune_validation import method_row, parse_value  # noqa: E402
 
 HERMES = [n for n in DATASETS if n.startswith("HERMES")]
@@ -39,7 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-frames", type=int, default=20)
     ap.add_argument("--hypotheses", type=int, default=5)
     ap.add_argument("--methods", default="vanilla,ties")
+    add_parallel_args(ap)
     args = ap.parse_args(argv)
+    backend = backend_of(args)
     over = {"evaluation.max_frames": args.max_frames, "imputation.hypotheses": args.hypotheses,
             "evaluation.split": "validation"}
     for kv in args.set:
@@ -53,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         pooled = learn_pooled_model([load_scene(DATASETS[n], cfg=cfg.data) for n in others], cfg=cfg,
                                     rng=np.random.default_rng(cfg.seed))
         sc = load_scene(DATASETS[target], cfg=cfg.data)
-        res = evaluate(sc, cfg=cfg, methods=methods, n_robots=args.robots,
+        res = evaluate(sc, backend=backend, cfg=cfg, methods=methods, n_robots=args.robots,
                        model=with_scene_walkable(pooled, sc, cfg=cfg))
         row = {"target": target, "set": args.set, **method_row(res.summary, methods), "s": round(time.time() - t0)}
         print(json.dumps(row), flush=True)

@@ -26,7 +26,7 @@ from socialfg.data import load_scene, nested_tuning_split
 from socialfg.evaluation.runner import evaluate
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS  # noqa: E402
+from datasets import DATASETS, add_parallel_args, backend_of  # noqa: E402
 
 
 def parse_value(text: str):
@@ -71,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default="vanilla,ties")
     ap.add_argument("--nested", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument("--config", type=Path, default=None)
+    add_parallel_args(ap)
     args = ap.parse_args(argv)
+    backend = backend_of(args)
     over = {"evaluation.max_frames": args.max_frames, "imputation.hypotheses": args.hypotheses}
     if not args.nested:
         over["evaluation.split"] = "validation"
@@ -83,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in (n.strip() for n in args.datasets.split(",")):
         t0 = time.time()
         scene, run_cfg = _scene_and_config(DATASETS[name], cfg, args.nested)
-        res = evaluate(scene, cfg=run_cfg, n_robots=args.robots, methods=methods)
+        res = evaluate(scene, backend=backend, cfg=run_cfg, n_robots=args.robots, methods=methods)
         row = {"dataset": name, "set": args.set, "nested": args.nested, **method_row(res.summary, methods),
                "s": round(time.time() - t0)}
         print(json.dumps(row), flush=True)

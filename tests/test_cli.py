@@ -15,7 +15,7 @@ def run_cli(*args, cwd):
     return subprocess.run([sys.executable, "-m", "socialfg.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize("command", ["demo", "evaluate", "impute", "ties", "occlusion", "bench", "smooth",
+@pytest.mark.parametrize("command", ["demo", "evaluate", "sweep", "impute", "ties", "occlusion", "bench", "smooth",
                                      "export-bag", "train-detector", "experiment"])
 def test_every_command_has_help(command, capsys):
     with pytest.raises(SystemExit) as ei:
