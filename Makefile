@@ -25,7 +25,7 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/socialfg bench --out results/bench.json --plot results/figures/bench_scaling.png --markdown results/speed.md
 
-# Every paper figure (PNG + CSV under results/figures/); about 35 minutes (fig_mse is most of it).
+# Every paper figure (PNG + CSV under results/figures/); about 20 minutes (fig_mse is most of it).
 figures: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/socialfg experiment all
 

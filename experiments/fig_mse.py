@@ -12,7 +12,7 @@ Per method: MSE, MSE on unseen cells, cross-entropy of the occupancy map on the 
 r_nav, hidden-person recall and precision, run time per frame; the ties' reliability diagram.
 Writes ``fig_mse.png`` (MSE per robot), ``fig_mse.csv`` (per robot and method), ``fig_reliability.png``,
 ``table.json`` / ``table.md`` (the README table), one ``summary_<dataset>.json`` per run and
-``config.json``. Runtime: about 30 minutes in one process; datasets are resumable (per robot) and run in
+``config.json``. Runtime: about 12 minutes in one process (7 with ``--workers 2``); datasets are resumable (per robot) and run in
 parallel with ``--workers N`` (local processes, one dataset per task) or ``--scheduler ADDRESS`` (a Dask
 cluster); the results do not depend on it. ``--quick``: 2 robots, 6 frames, 1 dataset per family.
 
@@ -141,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
             or not any(done.glob(f"{n.replace(' ', '_')}_perception_robot*.npz"))]
     # finished by an earlier (or a parallel) run are skipped; each dataset is one task (model learning
     # included), so the datasets run in parallel on the backend; results do not depend on it
+    # largest recordings first (a longest-first schedule keeps both workers busy to the end)
+    todo.sort(key=lambda n: -Path(DATASETS[n]).stat().st_size)
     job = DatasetJob(cfg, merge_config(cfg, {"imputation": {"gate": False}}), robots, args.out)
     run_tasks(run_dataset, job, todo, backend=backend,
               on_result=lambda i, r: print(json.dumps(r), flush=True))

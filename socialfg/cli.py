@@ -248,6 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, default=None, help="TOML config file")
     p.add_argument("--seed", type=int, default=0, help="seed")
     _add_detector_arg(p)
+    for sp in sub.choices.values():  # -q / -v also after the command (socialfg evaluate -q ...)
+        sp.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS, help="more log output")
+        sp.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="no progress bars, warnings only")
     return parser
 
 
@@ -299,6 +303,7 @@ def _progress_factory(quiet: bool):
 
 def _config(args: argparse.Namespace):
     from socialfg.config import load_config
+    from socialfg.errors import InputError
 
     over: dict[str, Any] = {}
     if getattr(args, "seed", None) is not None:
@@ -306,6 +311,8 @@ def _config(args: argparse.Namespace):
     if getattr(args, "hypotheses", None) is not None:
         over["imputation.hypotheses"] = args.hypotheses
     if getattr(args, "max_frames", None) is not None:
+        if args.max_frames < 0:
+            raise InputError(f"--max-frames: expected an integer >= 0 (0 = all frames), found {args.max_frames}")
         over["evaluation.max_frames"] = args.max_frames
     if getattr(args, "detector", None) is not None:
         over["detection.detector"] = args.detector
@@ -324,9 +331,15 @@ def _robot_ids(text: str | None) -> list[int] | None:
     if not text:
         return None
     try:
-        return [int(x) for x in text.split(",") if x.strip()]
+        ids = [int(x) for x in text.split(",") if x.strip()]
     except ValueError as exc:
         raise InputError(f"--robot-ids: expected comma-separated integers, found {text!r}") from exc
+    twice = sorted({i for i in ids if ids.count(i) > 1})
+    if twice:
+        raise InputError(f"--robot-ids: robot {twice[0]} is listed more than once (each robot is evaluated once)")
+    if not ids:
+        raise InputError(f"--robot-ids: expected comma-separated integers, found {text!r}")
+    return ids
 
 
 def _methods(text: str | None) -> tuple[str, ...] | None:

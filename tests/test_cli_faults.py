@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from socialfg.io.outdir import OutputLock
@@ -177,3 +178,48 @@ def test_config_json_records_the_ties_model(tmp_path, repo_root):
     rec = json.loads((out / "config.json").read_text())["model"]
     assert rec["path"] == str(model.resolve()) and len(rec["sha256_16"]) == 16
     assert rec["theta_bins"] > 0 and "calibration" in rec and "provenance" in rec
+
+
+def test_a_csv_with_a_byte_order_mark_and_crlf_loads(tmp_path):
+    from socialfg.data import load_csv
+
+    rows = "".join(f"{f},{i},{0.5 * f + i},{1.0 * i}\r\n" for f in range(10) for i in range(3))
+    plain = tmp_path / "plain.csv"
+    plain.write_text("frame_id,agent_id,pos_x,pos_y\n" + rows.replace("\r\n", "\n"))
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + ("frame_id,agent_id,pos_x,pos_y\r\n" + rows).encode())
+    a, b = load_csv(plain), load_csv(bom)
+    assert len(a) == len(b) == 30
+    for k in ("frame", "agent_id", "pos", "vel"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+
+
+def test_quiet_and_verbose_work_after_the_command(tmp_path, repo_root):
+    r = run_cli("occlusion", "--data", HERMES, "--robots", "1", "--frame-stride", "50", "-q", cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    r = run_cli("occlusion", "-v", "--data", HERMES, "--robots", "1", "--frame-stride", "50", cwd=repo_root)
+    assert r.returncode == 0 and "INFO" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--max-frames", "-1"], "--max-frames"),
+    (["--robot-ids", "195,195"], "more than once"),
+    (["--methods", ""], "--methods"),
+    (["--methods", " , "], "--methods"),
+], ids=["max-frames", "robot-twice", "no-methods", "blank-methods"])
+def test_smaller_option_mistakes(tmp_path, repo_root, args, needle):
+    r = run_cli("evaluate", "--data", HERMES, *args, "--out", str(tmp_path / "o"), cwd=repo_root)
+    _one_line_error(r, needle)
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_a_symlink_loop_is_not_a_missing_file(tmp_path, repo_root):
+    loop = tmp_path / "loop.txt"
+    loop.symlink_to(loop)
+    r = run_cli("evaluate", "--data", str(loop), "--out", str(tmp_path / "o"), cwd=repo_root)
+    line = _one_line_error(r, "loop.txt", "symbolic link loop")
+    assert "not found" not in line
+    dangling = tmp_path / "dangling.txt"
+    dangling.symlink_to(tmp_path / "gone.txt")
+    _one_line_error(run_cli("ties", "--data", str(dangling), "--out", str(tmp_path / "o"), cwd=repo_root),
+                    "dangling symbolic link")

@@ -9,6 +9,7 @@ coordinates beyond :data:`MAX_ABS_COORD_M` are rejected.
 """
 from __future__ import annotations
 
+import errno
 import io
 import logging
 import warnings
@@ -41,11 +42,13 @@ def read_text(path: str | Path, *, layout: str) -> str:
     """
     p = Path(path)
     if not p.exists():
-        raise DataFormatError(f"{p}: file not found (expected {layout})")
+        raise missing_file(p, f" (expected {layout})")
     if p.is_dir():
         raise DataFormatError(f"{p}: is a directory, expected a file ({layout})")
     try:
-        text = p.read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (spreadsheet exports) is not data; CRLF line ends are
+        # folded by universal newlines
+        text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise DataFormatError(f"{p}: not a text file (byte {exc.start} is not UTF-8; expected {layout})") from exc
     except OSError as exc:
@@ -53,6 +56,21 @@ def read_text(path: str | Path, *, layout: str) -> str:
     if not text.strip():
         raise DataFormatError(f"{p}: empty file (expected {layout})")
     return text
+
+
+def missing_file(p: Path, expected: str = "") -> DataFormatError:
+    """The error for a path that does not lead to a file: a symbolic link that does not resolve (a
+    loop, or a dangling target) is named as such, not as a missing file."""
+    if p.is_symlink():
+        try:
+            p.resolve(strict=True)
+        except RuntimeError:  # Python < 3.13 raises RuntimeError on a loop
+            return DataFormatError(f"{p}: a symbolic link loop{expected}")
+        except OSError as exc:
+            what = "a symbolic link loop" if exc.errno == errno.ELOOP else "a dangling symbolic link"
+            return DataFormatError(f"{p}: {what}{expected}")
+        return DataFormatError(f"{p}: a dangling symbolic link{expected}")
+    return DataFormatError(f"{p}: file not found{expected}")
 
 
 def _is_data(line: str) -> bool:

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from socialfg.config import DataConfig
+from socialfg.data._table import missing_file
 from socialfg.data.csv import load_csv
 from socialfg.data.eth import load_eth
 from socialfg.data.hermes import hermes_walls, load_hermes
@@ -35,7 +36,7 @@ def resolve_path(path: str | Path) -> Path:
     """
     p = Path(path)
     if not p.exists():
-        raise DataFormatError(f"{p}: file not found")
+        raise missing_file(p)
     if p.is_dir():
         for name in DIR_CANDIDATES:
             if (p / name).is_file():
@@ -48,7 +49,7 @@ def resolve_path(path: str | Path) -> Path:
 def _first_data_line(p: Path) -> str:
     comments = False
     try:
-        with open(p, encoding="utf-8") as fh:
+        with open(p, encoding="utf-8-sig") as fh:
             for _ in range(1000):
                 line = fh.readline()
                 if not line:
