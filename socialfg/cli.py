@@ -290,7 +290,8 @@ def _progress_factory(quiet: bool):
     bars: list[Any] = []
 
     def factory(stage: str, total: int):
-        bar = tqdm(total=total, desc=stage, unit="frame", disable=quiet, leave=True, file=sys.stderr)
+        unit = "robot" if stage == "robots" else "frame"
+        bar = tqdm(total=total, desc=stage, unit=unit, disable=quiet, leave=True, file=sys.stderr)
         bars.append(bar)
 
         def advance(n: int = 1) -> None:

@@ -223,3 +223,41 @@ def test_a_symlink_loop_is_not_a_missing_file(tmp_path, repo_root):
     dangling.symlink_to(tmp_path / "gone.txt")
     _one_line_error(run_cli("ties", "--data", str(dangling), "--out", str(tmp_path / "o"), cwd=repo_root),
                     "dangling symbolic link")
+
+
+@pytest.mark.slow
+def test_a_killed_sweep_resumes_to_the_uninterrupted_table(tmp_path, repo_root):
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f"""
+[sweep]
+methods = ["vanilla", "ties"]
+robots = 2
+max_frames = 3
+seeds = [0, 1]
+
+[[datasets]]
+path = "{repo_root / HERMES}"
+name = "uo-050"
+
+[[configs]]
+name = "geo"
+set = {{ "detection.detector" = "geometric", "imputation.hypotheses" = 2 }}
+""")
+    whole = tmp_path / "whole"
+    r = run_cli("-q", "sweep", str(spec), "--out", str(whole), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "socialfg.cli", "-q", "sweep", str(spec), "--out", str(out)],
+                            cwd=repo_root, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 600
+    while time.time() < deadline and not list(out.glob("*/cache/robot_*.json")):
+        assert proc.poll() is None
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait(timeout=60)
+    assert not (out / "sweep.parquet").exists()
+    r = run_cli("-q", "sweep", str(spec), "--out", str(out), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert (out / "sweep.md").read_text() == (whole / "sweep.md").read_text()
+    for cell in ("uo-050__geo__seed0", "uo-050__geo__seed1"):
+        assert _summary(out / cell) == _summary(whole / cell)
