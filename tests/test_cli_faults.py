@@ -166,6 +166,10 @@ def test_a_rerun_lists_and_keeps_only_what_it_wrote(tmp_path, repo_root):
     assert sorted(p.name for p in (out / "tracks").glob("*.txt")) == [f"robot_{first_robots[0]}.txt"]
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["methods"] == ["vanilla", "ties"] == cfg["config"]["evaluation"]["methods"]
+    # every robot from the cache, figures asked for: the report is drawn again from the cached frame
+    r = run_cli(*base, "--robots", "2", cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert (out / "report.png").exists() and "report.png" in r.stdout
 
 
 @pytest.mark.slow
@@ -226,23 +230,8 @@ def test_a_symlink_loop_is_not_a_missing_file(tmp_path, repo_root):
 
 
 @pytest.mark.slow
-def test_a_killed_sweep_resumes_to_the_uninterrupted_table(tmp_path, repo_root):
-    spec = tmp_path / "sweep.toml"
-    spec.write_text(f"""
-[sweep]
-methods = ["vanilla", "ties"]
-robots = 2
-max_frames = 3
-seeds = [0, 1]
-
-[[datasets]]
-path = "{repo_root / HERMES}"
-name = "uo-050"
-
-[[configs]]
-name = "geo"
-set = {{ "detection.detector" = "geometric", "imputation.hypotheses" = 2 }}
-""")
+def test_a_killed_sweep_resumes_to_the_uninterrupted_table(tmp_path, repo_root, tiny_sweep_spec):
+    spec = tiny_sweep_spec(tmp_path / "sweep.toml", robots=2, config="geo")
     whole = tmp_path / "whole"
     r = run_cli("-q", "sweep", str(spec), "--out", str(whole), cwd=repo_root)
     assert r.returncode == 0, r.stderr

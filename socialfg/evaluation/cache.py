@@ -10,9 +10,9 @@ The key of a run covers everything a robot's result depends on:
 - the code: a digest of every source file of the package;
 - the resolved config (which holds the seed) and the methods.
 
-An entry is two files, ``robot_<id>_<key>.npz`` (the perception log) written first and
-``robot_<id>_<key>.json`` (rows and per-robot extras) written last: the JSON is the commit mark,
-both are written atomically. An entry that cannot be read (truncated, corrupted, another layout)
+An entry is ``robot_<id>_<key>.npz`` (the perception log) and ``.example.pkl`` (the frame the
+report figure may show) written first and ``robot_<id>_<key>.json`` (rows and per-robot extras)
+written last: the JSON is the commit mark; all are written atomically. An entry that cannot be read (truncated, corrupted, another layout)
 is a miss: a warning, and the robot is recomputed.
 """
 from __future__ import annotations
@@ -159,9 +159,15 @@ def entry_paths(cache_dir: Path, robot: int, key: str) -> tuple[Path, Path]:
     return base.with_suffix(".json"), base.with_suffix(".npz")
 
 
+def _example_path(cache_dir: Path, robot: int, key: str) -> Path:
+    return Path(cache_dir) / f"robot_{robot}_{key}.example.pkl"
+
+
 def load_entry(cache_dir: Path, robot: int, key: str):
-    """``(rows, extra, PerceptionLog)`` of a stored robot, or None (a miss). An entry that cannot be
-    read is a miss too, with a warning naming the file (it is recomputed and overwritten)."""
+    """``(rows, extra, PerceptionLog, example)`` of a stored robot, or None (a miss). An entry that
+    cannot be read is a miss too, with a warning naming the file (it is recomputed and
+    overwritten). ``example`` (the frame of the report figure) is None when its file is missing or
+    unreadable: the scores do not need it."""
     from socialfg.evaluation.perception import PerceptionLog
 
     jpath, npath = entry_paths(cache_dir, robot, key)
@@ -177,14 +183,34 @@ def load_entry(cache_dir: Path, robot: int, key: str):
         log.warning("cache entry %s is unreadable (%s: %s); recomputing robot %d", jpath, type(exc).__name__,
                     exc, robot)
         return None
-    return rows, extra, plog
+    return rows, extra, plog, _load_example(_example_path(cache_dir, robot, key))
+
+
+def _load_example(path: Path):
+    import pickle
+
+    if not path.exists():
+        return None
+    try:
+        with open(path, "rb") as fh:  # written by store_entry into the run's own cache folder
+            return pickle.load(fh)
+    except Exception as exc:  # noqa: BLE001 - only the report figure needs it
+        log.warning("cached report frame %s is unreadable (%s); the report shows another robot", path, exc)
+        return None
 
 
 def store_entry(cache_dir: Path, robot: int, key: str, rows: list[dict[str, Any]], extra: dict[str, Any],
-                plog) -> None:
-    """Store a robot's result: the perception log first, the JSON (the commit mark) last."""
+                plog, example=None) -> None:
+    """Store a robot's result: the report frame and the perception log first, the JSON (the commit
+    mark) last."""
+    import pickle
+
+    from socialfg.atomic import atomic_path
     from socialfg.io.writers import write_json
 
     jpath, npath = entry_paths(cache_dir, robot, key)
+    if example is not None:
+        with atomic_path(_example_path(cache_dir, robot, key)) as tmp, open(tmp, "wb") as fh:
+            pickle.dump(example, fh, protocol=pickle.HIGHEST_PROTOCOL)
     plog.save(npath)
     write_json(jpath, {"rows": rows, "extra": extra})

@@ -434,7 +434,7 @@ def evaluate(
     for i, (rid, rr) in enumerate(zip(robots, robot_rngs)):
         hit = rcache.load_entry(cache_dir, rid, key) if cache_dir is not None else None
         if hit is not None:
-            results[i] = (hit[0], hit[1], None, hit[2])
+            results[i] = (hit[0], hit[1], hit[3], hit[2])
         else:
             todo.append(i)
     job = _RobotJob(traj, scene, model, cfg, methods, split_frame, end_frame, pcf_model)
@@ -451,7 +451,7 @@ def evaluate(
         i = todo[k]
         results[i] = result
         if cache_dir is not None:
-            rcache.store_entry(cache_dir, robots[i], key, result[0], result[1], result[3])
+            rcache.store_entry(cache_dir, robots[i], key, result[0], result[1], result[3], example=result[2])
         advance(1 if backend.parallel else result[1]["n_frames"])
 
     run_tasks(_robot_task, job, [(robots[i], robot_rngs[i]) for i in todo], backend=backend, on_result=finished)

@@ -15,21 +15,6 @@ from socialfg.evaluation.sweep import cell_name, load_spec, markdown_table, run_
 ROOT = Path(__file__).resolve().parents[2]
 HERMES = ROOT / "data/raw/HERMES/Corridor-1D/uo-050-180-180.txt"
 
-SPEC = f"""
-[sweep]
-methods = ["vanilla", "ties"]
-robots = 1
-max_frames = 2
-seeds = [0, 1]
-
-[[datasets]]
-path = "{HERMES}"
-name = "uo-050"
-
-[[configs]]
-name = "geometric"
-set = {{ "detection.detector" = "geometric", "imputation.hypotheses" = 2 }}
-"""
 
 
 def _spec(tmp_path: Path, text: str) -> Path:
@@ -39,8 +24,8 @@ def _spec(tmp_path: Path, text: str) -> Path:
 
 
 @pytest.mark.slow
-def test_sweep_cells_table_and_resume(tmp_path, monkeypatch):
-    spec = load_spec(_spec(tmp_path, SPEC))
+def test_sweep_cells_table_and_resume(tmp_path, monkeypatch, tiny_sweep_spec):
+    spec = load_spec(tiny_sweep_spec(tmp_path / "spec.toml"))
     assert [cell_name(*c) for c in spec.cells()] == ["uo-050__geometric__seed0", "uo-050__geometric__seed1"]
     out = tmp_path / "out"
     rows, written = run_sweep(spec, out=out)
