@@ -74,7 +74,7 @@ def _add_parallel_args(p: argparse.ArgumentParser) -> None:
 def _backend(args: argparse.Namespace):
     from socialfg.api import Backend
 
-    return Backend.of(args.workers, args.backend, args.scheduler)
+    return Backend.of(args.workers, args.backend, args.scheduler).connect()
 
 
 def _add_detector_arg(p: argparse.ArgumentParser) -> None:
@@ -401,7 +401,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from socialfg.api import Backend, check_spec_file, load_spec, prepare_out, run_sweep
 
     spec = load_spec(check_spec_file(args.spec))
-    backend = Backend.of(args.workers or spec.workers, args.backend, args.scheduler)
+    backend = Backend.of(args.workers or spec.workers, args.backend, args.scheduler).connect()
     prepare_out(args.out)
 
     def on_cell(name: str, summary: dict[str, Any]) -> None:

@@ -250,3 +250,24 @@ def test_a_killed_sweep_resumes_to_the_uninterrupted_table(tmp_path, repo_root, 
     assert (out / "sweep.md").read_text() == (whole / "sweep.md").read_text()
     for cell in ("uo-050__geo__seed0", "uo-050__geo__seed1"):
         assert _summary(out / cell) == _summary(whole / cell)
+
+
+@pytest.mark.slow
+def test_evaluate_on_a_dask_scheduler_address_equals_the_serial_run(tmp_path, repo_root):
+    distributed = pytest.importorskip("distributed")
+    args = ["-q", "evaluate", "--data", HERMES, *FAST, "--methods", "vanilla,ties", "--no-figures"]
+    assert run_cli(*args, "--out", str(tmp_path / "serial"), cwd=repo_root).returncode == 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        r = run_cli(*args, "--backend", "dask", "--scheduler", cluster.scheduler_address,
+                    "--out", str(tmp_path / "dask"), cwd=repo_root)
+    assert r.returncode == 0, r.stderr
+    assert _summary(tmp_path / "dask") == _summary(tmp_path / "serial")
+
+
+@pytest.mark.slow
+def test_an_unreachable_scheduler_is_one_line_before_any_computing(tmp_path, repo_root):
+    r = run_cli("evaluate", "--data", HERMES, "--backend", "dask", "--scheduler", "tcp://127.0.0.1:9",
+                "--out", str(tmp_path / "o"), cwd=repo_root)
+    _one_line_error(r, "--scheduler", "cannot reach")
+    assert not (tmp_path / "o" / "cache").exists()

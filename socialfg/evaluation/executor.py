@@ -57,6 +57,13 @@ class Backend:
     def parallel(self) -> bool:
         return self.kind == "dask" or (self.kind == "processes" and self.workers > 1)
 
+    def connect(self) -> Backend:
+        """This backend with its Dask client connected now (a one-line error at once when the
+        scheduler cannot be reached, not after the model has been learned); others as they are."""
+        if self.kind != "dask" or not isinstance(self.scheduler, str):
+            return self
+        return Backend(self.kind, self.workers, _client(self.scheduler))
+
     @staticmethod
     def of(workers: int = 1, backend: str | None = None, scheduler: Any = None) -> Backend:
         """The backend the CLI options name: ``--workers N`` alone is a local pool."""
@@ -142,16 +149,22 @@ def _run_pool(fn, shared, tasks, workers: int, done) -> None:
             raise
 
 
-def _run_dask(fn, shared, tasks, scheduler, done) -> None:
+def _client(address: str):
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError as exc:
         raise InputError("--backend dask needs dask.distributed: pip install 'socialfg[cluster]'") from exc
-    own = not isinstance(scheduler, Client)
     try:
-        client = Client(scheduler, timeout="20s") if own else scheduler
-    except (OSError, TimeoutError) as exc:
-        raise InputError(f"--scheduler {scheduler}: cannot reach a Dask scheduler there ({exc})") from exc
+        return Client(address, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"--scheduler {address}: cannot reach a Dask scheduler there ({exc})") from exc
+
+
+def _run_dask(fn, shared, tasks, scheduler, done) -> None:
+    from distributed import as_completed
+
+    own = isinstance(scheduler, str)
+    client = _client(scheduler) if own else scheduler
     try:
         shared_f = client.scatter(shared, broadcast=True, hash=False)
         futures = [client.submit(_dask_call, fn, shared_f, t, pure=False, retries=DASK_RETRIES) for t in tasks]
