@@ -34,6 +34,12 @@ def _summary(out: Path) -> dict:
     return json.dumps(strip(json.loads((out / "summary.json").read_text())), sort_keys=True)  # NaN == NaN as text
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT back to its default. A shell's background job (CI runners) starts with
+    SIGINT ignored, which Python keeps, and the run would finish instead of being interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _one_line_error(r, *needles):
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert "Traceback" not in r.stderr
@@ -53,7 +59,7 @@ def test_a_killed_run_resumes_to_the_uninterrupted_summary(tmp_path, repo_root, 
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "socialfg.cli", "-q", "evaluate", "--data", HERMES, *FAST,
                              "--no-figures", "--out", str(out)], cwd=repo_root, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint)
     deadline = time.time() + 600
     while time.time() < deadline and not list((out / "cache").glob("robot_*.json")):
         assert proc.poll() is None, proc.stderr.read()
