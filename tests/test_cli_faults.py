@@ -277,3 +277,22 @@ def test_an_unreachable_scheduler_is_one_line_before_any_computing(tmp_path, rep
                 "--out", str(tmp_path / "o"), cwd=repo_root)
     _one_line_error(r, "--scheduler", "cannot reach")
     assert not (tmp_path / "o" / "cache").exists()
+
+
+@pytest.mark.slow
+def test_two_runs_started_together_on_one_out_never_mix(tmp_path, repo_root):
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "socialfg.cli", "-q", "evaluate", "--data", HERMES, *FAST, "--no-figures",
+           "--out", str(out)]
+    procs = [subprocess.Popen(cmd, cwd=repo_root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
+    codes = sorted(rc for rc, _ in results)
+    assert codes[0] == 0 and all(rc in (0, 2) for rc in codes), results
+    for rc, err in results:
+        if rc == 2:
+            assert "another socialfg run" in err and "Traceback" not in err
+    whole = tmp_path / "whole"
+    assert run_cli(*cmd[3:-1], str(whole), cwd=repo_root).returncode == 0
+    assert _summary(out) == _summary(whole)  # the files left are one run's, whole
+    assert not list(out.rglob("*.tmp*"))
