@@ -19,11 +19,12 @@ DATASETS = {
 }
 
 
-def add_parallel_args(ap) -> None:
-    """``--workers N`` / ``--scheduler ADDRESS``: the robots of each evaluation run in parallel
-    (results equal to a serial run, :mod:`socialfg.evaluation.executor`)."""
-    ap.add_argument("--workers", type=int, default=1, help="robots in a local pool of N processes")
-    ap.add_argument("--scheduler", default=None, help="robots on this dask.distributed scheduler (tcp://host:8786)")
+def add_parallel_args(ap, *, tasks: str = "robots") -> None:
+    """``--workers N`` / ``--scheduler ADDRESS``: the script's ``tasks`` (the robots of each
+    evaluation, or fig_mse's datasets) run in parallel (results equal to a serial run,
+    :mod:`socialfg.evaluation.executor`)."""
+    ap.add_argument("--workers", type=int, default=1, help=f"{tasks} in a local pool of N processes")
+    ap.add_argument("--scheduler", default=None, help=f"{tasks} on this dask.distributed scheduler (tcp://host:8786)")
 
 
 def backend_of(args):

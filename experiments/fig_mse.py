@@ -30,7 +30,7 @@ import numpy as np
 
 from socialfg.config import Config, load_config, merge_config, to_dict
 from socialfg.data import load_scene
-from socialfg.evaluation.executor import Backend, run_tasks
+from socialfg.evaluation.executor import run_tasks
 from socialfg.evaluation.io import write_csv, write_json
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.evaluation.runner import evaluate
@@ -38,7 +38,7 @@ from socialfg.plotting.figures import plot_reliability
 from socialfg.plotting.report import new_figure, plot_mse_per_robot, save_figure
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from datasets import DATASETS  # noqa: E402
+from datasets import DATASETS, add_parallel_args, backend_of  # noqa: E402
 
 DEFAULT = [n for n in DATASETS if n.startswith("HERMES")] + ["ETH seq_eth", "ETH seq_hotel"]
 METHODS = ("vanilla", "pcf", "ties", "fg")
@@ -123,10 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/figures/fig_mse"))
     ap.add_argument("--quick", action="store_true", help="2 robots, 6 frames, H = 3, uo-180 and seq_eth")
     ap.add_argument("--rerun", action="store_true", help="recompute datasets already finished in --out")
-    ap.add_argument("--workers", type=int, default=1, help="datasets in a local pool of N processes")
-    ap.add_argument("--scheduler", default=None, help="run the datasets on this dask.distributed scheduler")
+    add_parallel_args(ap, tasks="datasets")
     args = ap.parse_args(argv)
-    backend = Backend.of(args.workers, None, args.scheduler)
+    backend = backend_of(args)
     robots, frames, hyps = (2, 6, 3) if args.quick else (args.robots, args.max_frames, args.hypotheses)
     cfg = load_config(args.config, {"seed": args.seed, "evaluation.max_frames": frames,
                                     "imputation.hypotheses": hyps})

@@ -22,7 +22,7 @@ from socialfg.api_scenes import (  # noqa: F401
 from socialfg.config import Config, to_dict
 from socialfg.errors import InputError
 from socialfg.evaluation.executor import Backend  # noqa: F401  (re-exported: where robots run)
-from socialfg.evaluation.sweep import check_spec_file, load_spec, run_sweep  # noqa: F401  (re-exported)
+from socialfg.evaluation.sweep import load_spec, run_sweep  # noqa: F401  (re-exported)
 from socialfg.io.outdir import prepare_out  # noqa: F401  (re-exported)
 from socialfg.io.writers import (
     write_csv,
@@ -278,7 +278,7 @@ def export_bag(scene: Scene, robot_id: int, *, cfg: Config, out: str | Path, max
     return written
 
 
-__all__ = ["Backend", "check_spec_file", "load_spec", "prepare_out", "run_sweep", "evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
+__all__ = ["Backend", "load_spec", "prepare_out", "run_sweep", "evaluate_dataset", "export_bag", "occlusion_severity", "impute_at", "learn_on_training_split", "learn_ties", "load_model",
            "recording_config", "run_rngs", "simulated_robot", "smooth_bag", "smooth_dataset", "smooth_recording"]
 
 

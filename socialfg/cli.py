@@ -398,9 +398,9 @@ def _print_table(summary: dict[str, Any]) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from socialfg.api import Backend, check_spec_file, load_spec, prepare_out, run_sweep
+    from socialfg.api import Backend, load_spec, prepare_out, run_sweep
 
-    spec = load_spec(check_spec_file(args.spec))
+    spec = load_spec(args.spec)
     backend = Backend.of(args.workers or spec.workers, args.backend, args.scheduler).connect()
     prepare_out(args.out)
 

@@ -124,11 +124,13 @@ def source_digest() -> str:
 def run_key(cfg: Config, *, methods: tuple[str, ...], scene: Scene, model: SocialModel | None,
             pcf_model: Any = None) -> str:
     """The cache key of a run (module docstring): equal keys give equal per-robot results."""
-    return _Digest().value({
-        "cache_version": CACHE_VERSION, "config": to_dict(cfg), "methods": list(methods),
-        "scene": scene_digest(scene), "model": model_digest(model, pcf_model), "detector": detector_digest(cfg),
-        "code": source_digest(),
-    }).hex()
+    return _key(cfg, scene, methods=list(methods), model=model_digest(model, pcf_model))
+
+
+def _key(cfg: Config, scene: Scene, **extra: Any) -> str:
+    """A digest of the config, the scene's contents, the detector and the code, plus ``extra``."""
+    return _Digest().value({"cache_version": CACHE_VERSION, "config": to_dict(cfg), "scene": scene_digest(scene),
+                            "detector": detector_digest(cfg), "code": source_digest(), **extra}).hex()
 
 
 def cached_model(cache_dir: Path | None, cfg: Config, scene: Scene, learn) -> SocialModel:
@@ -139,9 +141,7 @@ def cached_model(cache_dir: Path | None, cfg: Config, scene: Scene, learn) -> So
 
     if cache_dir is None:
         return learn()
-    bare = replace(cfg, evaluation=replace(cfg.evaluation, methods=()))
-    key = _Digest().value({"cache_version": CACHE_VERSION, "config": to_dict(bare), "scene": scene_digest(scene),
-                           "detector": detector_digest(cfg), "code": source_digest()}).hex()
+    key = _key(replace(cfg, evaluation=replace(cfg.evaluation, methods=())), scene)
     path = Path(cache_dir) / f"model_{key}.npz"
     if path.exists():
         try:
@@ -164,7 +164,8 @@ def _example_path(cache_dir: Path, robot: int, key: str) -> Path:
 
 
 def load_entry(cache_dir: Path, robot: int, key: str):
-    """``(rows, extra, PerceptionLog, example)`` of a stored robot, or None (a miss). An entry that
+    """``(rows, extra, example, PerceptionLog)`` of a stored robot (the order of
+    :func:`socialfg.evaluation.runner.evaluate_robot`'s result), or None (a miss). An entry that
     cannot be read is a miss too, with a warning naming the file (it is recomputed and
     overwritten). ``example`` (the frame of the report figure) is None when its file is missing or
     unreadable: the scores do not need it."""
@@ -183,7 +184,7 @@ def load_entry(cache_dir: Path, robot: int, key: str):
         log.warning("cache entry %s is unreadable (%s: %s); recomputing robot %d", jpath, type(exc).__name__,
                     exc, robot)
         return None
-    return rows, extra, plog, _load_example(_example_path(cache_dir, robot, key))
+    return rows, extra, _load_example(_example_path(cache_dir, robot, key)), plog
 
 
 def _load_example(path: Path):
@@ -199,15 +200,15 @@ def _load_example(path: Path):
         return None
 
 
-def store_entry(cache_dir: Path, robot: int, key: str, rows: list[dict[str, Any]], extra: dict[str, Any],
-                plog, example=None) -> None:
-    """Store a robot's result: the report frame and the perception log first, the JSON (the commit
-    mark) last."""
+def store_entry(cache_dir: Path, robot: int, key: str, result: tuple) -> None:
+    """Store a robot's result ``(rows, extra, example, PerceptionLog)``: the report frame and the
+    perception log first, the JSON (the commit mark) last."""
     import pickle
 
     from socialfg.atomic import atomic_path
     from socialfg.io.writers import write_json
 
+    rows, extra, example, plog = result
     jpath, npath = entry_paths(cache_dir, robot, key)
     if example is not None:
         with atomic_path(_example_path(cache_dir, robot, key)) as tmp, open(tmp, "wb") as fh:

@@ -429,14 +429,12 @@ def evaluate(
             obstacles=scene.obstacles)
     key = rcache.run_key(cfg, methods=methods, scene=scene, model=model, pcf_model=pcf_model)
     robot_rngs = r_eval.spawn(len(robots))
-    results: dict[int, tuple] = {}
-    todo = []
-    for i, (rid, rr) in enumerate(zip(robots, robot_rngs)):
+    results: dict[int, tuple] = {}  # robot index -> (rows, extra, example, perception log)
+    for i, rid in enumerate(robots):
         hit = rcache.load_entry(cache_dir, rid, key) if cache_dir is not None else None
         if hit is not None:
-            results[i] = (hit[0], hit[1], hit[3], hit[2])
-        else:
-            todo.append(i)
+            results[i] = hit
+    todo = [i for i in range(len(robots)) if i not in results]
     job = _RobotJob(traj, scene, model, cfg, methods, split_frame, end_frame, pcf_model)
     if backend.parallel:
         advance = progress("robots", len(robots))
@@ -451,12 +449,11 @@ def evaluate(
         i = todo[k]
         results[i] = result
         if cache_dir is not None:
-            rcache.store_entry(cache_dir, robots[i], key, result[0], result[1], result[3], example=result[2])
+            rcache.store_entry(cache_dir, robots[i], key, result)
         advance(1 if backend.parallel else result[1]["n_frames"])
 
     run_tasks(_robot_task, job, [(robots[i], robot_rngs[i]) for i in todo], backend=backend, on_result=finished)
-    res = _assemble(scene, cfg, methods, model, robots, [results[i] for i in range(len(robots))])
-    return replace(res, config=cfg)
+    return _assemble(scene, cfg, methods, model, robots, [results[i] for i in range(len(robots))])
 
 
 def _assemble(scene: Scene, cfg: Config, methods: tuple[str, ...], model: SocialModel, robots: list[int],
@@ -508,4 +505,4 @@ def _assemble(scene: Scene, cfg: Config, methods: tuple[str, ...], model: Social
                                   "label_radius_m": model.calibration.label_radius_m}},
         "per_robot": per_robot,
     }
-    return EvaluationResult(summary, rows, best, model, per_robot, dict(zip(robots, logs)))
+    return EvaluationResult(summary, rows, best, model, per_robot, dict(zip(robots, logs)), cfg)

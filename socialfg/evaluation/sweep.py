@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from socialfg.errors import ConfigError, InputError
+from socialfg.errors import ConfigError
 
 SPEC_KEYS = {"sweep", "datasets", "configs"}
 SWEEP_KEYS = {"methods", "robots", "max_frames", "seeds", "workers"}
@@ -182,6 +182,7 @@ def run_sweep(spec: SweepSpec, *, out: str | Path, backend=None, progress=None,
     from socialfg.api_scenes import evaluate_dataset
     from socialfg.data import load_scene
     from socialfg.evaluation.executor import Backend
+    from socialfg.evaluation.io import write_rows_parquet
     from socialfg.io.outdir import OutputLock, prepare_out
     from socialfg.io.writers import write_json, write_text
     from socialfg.pipeline.recording import _no_progress
@@ -197,19 +198,19 @@ def run_sweep(spec: SweepSpec, *, out: str | Path, backend=None, progress=None,
                                         "methods": spec.methods, "robots": spec.robots,
                                         "max_frames": spec.max_frames})
         written.append(out / "sweep.json")
-        scenes: dict[Path, Any] = {}
+        loaded, scene = None, None  # cells come dataset by dataset, config by config: one scene held
         for d, c, seed in spec.cells():
             cfg = _cell_config(c, seed, spec)
-            key = (d.path, c.name)
-            if key not in scenes:
-                scenes = {key: load_scene(d.path, format=d.format, homography=d.homography, cfg=cfg.data)}
+            if loaded != (d.path, c.name):  # a config may change how the data loads (data.*)
+                loaded, scene = (d.path, c.name), load_scene(d.path, format=d.format, homography=d.homography,
+                                                             cfg=cfg.data)
             name = cell_name(d, c, seed)
-            summary, _ = evaluate_dataset(scenes[key], cfg=cfg, out=out / name, methods=spec.methods,
+            summary, _ = evaluate_dataset(scene, cfg=cfg, out=out / name, methods=spec.methods,
                                           n_robots=spec.robots, progress=progress, figures=False, backend=backend)
             rows.extend(cell_rows(name, d, c, seed, summary))
             if on_cell is not None:
                 on_cell(name, summary)
-        written.append(write_table(out / "sweep.parquet", rows))
+        written.append(write_rows_parquet(out / "sweep.parquet", rows))
         written.append(write_text(out / "sweep.md", markdown_table(rows)))
     return rows, written
 
@@ -227,12 +228,6 @@ def cell_rows(name: str, d: DatasetSpec, c: ConfigSpec, seed: int, summary: dict
     return out
 
 
-def write_table(path: Path, rows: list[dict[str, Any]]) -> Path:
-    from socialfg.evaluation.io import write_rows_parquet
-
-    return write_rows_parquet(path, rows)
-
-
 def markdown_table(rows: list[dict[str, Any]]) -> str:
     """The combined table as Markdown (one row per cell and method)."""
     cols = ["dataset", "config", "seed", "method", "robots", "frames", "mse", "mse_vs_vanilla", "hidden_recall",
@@ -241,10 +236,3 @@ def markdown_table(rows: list[dict[str, Any]]) -> str:
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(fmt(r.get(k)) for k in cols) + " |" for r in rows]
     return "\n".join(lines) + "\n"
-
-
-def check_spec_file(path: str | Path) -> Path:
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"sweep: no such spec file {p}")
-    return p
