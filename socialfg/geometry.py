@@ -26,19 +26,25 @@ def to_local(points: NDArray, origin: NDArray, heading: NDArray) -> NDArray:
     return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
 
 
-def heading_from_velocity(vel: NDArray, agent_id: NDArray, *, still_speed_mps: float) -> NDArray:
+def heading_from_velocity(vel: NDArray, agent_id: NDArray, *, still_speed_mps: float,
+                          no_heading: float = np.nan) -> NDArray:
     """Heading of each row from its velocity, held from the agent's last moving row when still.
 
     Rows must be grouped in time order per agent (any interleaving of agents is fine as long as each
-    agent's rows appear in time order). Before an agent first moves, its first moving heading is used;
-    an agent that never moves gets heading 0.
+    agent's rows appear in time order). Before an agent first moves, its first moving heading is used.
+
+    Choice: an agent that never moves has *no heading*: ``no_heading``, NaN by default, which the
+    tie stages read as "direction-free" (docs/choices.md). Any fixed angle would be an axis of the
+    world frame, so tie classes and tie maps would turn with the world, not with the scene. The
+    sensing stages, which need some orientation for a body, pass 0.
 
     Args:
         vel: (N, 2) m/s, world frame.
         agent_id: (N,) int64.
         still_speed_mps: below this speed the heading is held.
+        no_heading: the value given to the rows of an agent that never moves.
     Returns:
-        (N,) radians, world frame.
+        (N,) radians, world frame (``no_heading`` for agents that never move).
     """
     vel = np.asarray(vel, dtype=np.float64)
     aid = np.asarray(agent_id)
@@ -64,6 +70,6 @@ def heading_from_velocity(vel: NDArray, agent_id: NDArray, *, still_speed_mps: f
     group_end = np.minimum.accumulate(np.where(np.r_[a[1:] != a[:-1], True], idx, n)[::-1])[::-1]
     has_next = nxt <= group_end
     src = np.where(valid, last, np.where(has_next, nxt, -1))
-    h = np.where(src >= 0, raw[np.clip(src, 0, n - 1)], 0.0)
+    h = np.where(src >= 0, raw[np.clip(src, 0, n - 1)], no_heading)
     out[order] = h
     return out

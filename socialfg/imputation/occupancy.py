@@ -92,23 +92,32 @@ def agent_headings(vel: NDArray, labels: NDArray, community_velocity: NDArray) -
     """Heading of each agent, for rotating its tie maps (paper Eq. social-tie, :math:`R_i`).
 
     Choice: ``arctan2`` of the agent's velocity; an agent slower than :data:`STILL_SPEED_MPS`
-    takes its community's velocity direction, or 0 if the community is still too.
+    takes its community's velocity direction, or no heading (NaN: the direction-free tie maps of
+    :class:`~socialfg.ties.lookup.TieLookup`) if the community is still too. A fixed angle there
+    would be an axis of the world frame, and q would not turn with the scene.
 
     Args:
         vel: (M, 2) float64, m/s, world frame.
         labels: (M,) int64 community of each agent.
         community_velocity: (K, 2) float64, m/s, world frame.
     Returns:
-        (M,) float64, radians, world frame.
+        (M,) float64, radians, world frame; NaN = no heading.
     """
     vel = np.asarray(vel, dtype=np.float64).reshape(-1, 2)
     head = np.arctan2(vel[:, 1], vel[:, 0])
     still = np.hypot(vel[:, 0], vel[:, 1]) < STILL_SPEED_MPS
     if np.any(still):
         cv = np.asarray(community_velocity, dtype=np.float64).reshape(-1, 2)[labels[still]]
-        ch = np.where(np.hypot(cv[:, 0], cv[:, 1]) < STILL_SPEED_MPS, 0.0, np.arctan2(cv[:, 1], cv[:, 0]))
-        head[still] = ch
+        head[still] = community_headings(cv)
     return head
+
+
+def community_headings(velocity: NDArray) -> NDArray:
+    """(K,) heading of a virtual agent of each community: its velocity's direction, or no heading
+    (NaN) for a community slower than :data:`STILL_SPEED_MPS` (as :func:`agent_headings`)."""
+    velocity = np.asarray(velocity, dtype=np.float64).reshape(-1, 2)
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    return np.where(speed < STILL_SPEED_MPS, np.nan, np.arctan2(velocity[:, 1], velocity[:, 0]))
 
 
 def exclusion_cells(grid: GridSpec, pos: NDArray, radius_m: float) -> NDArray:
@@ -150,7 +159,8 @@ class OccupancyState:
         base: (H, W) float64, ``p_unseen * walkable``, 0 within ``min_separation_m`` of any agent.
         q: (H, W) float64 in [0, 1].
         velocity: (K', 2) float64, m/s, community velocities.
-        heading: (K',) float64, radians, heading given to a virtual agent of each community.
+        heading: (K',) float64, radians, heading given to a virtual agent of each community (NaN =
+            none: a still community, :func:`community_headings`).
         a, b: calibration: slope, and the logit offset (a float, or (H, W) with context features).
         min_separation_m: body exclusion radius, metres.
         active: ``(row0, row1, col0, col1)`` bounding box of ``base > 0`` (q is 0 outside).
@@ -298,8 +308,7 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
         phi = np.asarray(communities.territory, dtype=np.float64)
         velocity = np.asarray(communities.velocity, dtype=np.float64)
     kk = len(phi)
-    speed = np.hypot(velocity[:, 0], velocity[:, 1])
-    heading = np.where(speed < STILL_SPEED_MPS, 0.0, np.arctan2(velocity[:, 1], velocity[:, 0]))
+    heading = community_headings(velocity)
 
     # Alg. 1, lines 6-17 in log form: L_k = sum_i log T_i^k, T_i^k = strong if c(z_i) = k else absent,
     # split as L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i) so each agent is visited once.

@@ -263,8 +263,8 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     trains = [training_part(s.trajectories, cfg.data) for s in scenes]
     vals = [validation_part(s.trajectories, cfg.data) for s in scenes]
     samples = [dataset_ties(tr, cfg=cfg.ties) for tr in trains]
-    ties = tie_model_from_samples(np.concatenate([d for d, _ in samples]), np.concatenate([s for _, s in samples]),
-                                  cfg=cfg.ties)
+    delta, strong, directed = (np.concatenate(arrays) for arrays in zip(*samples))
+    ties = tie_model_from_samples(delta, strong, cfg=cfg.ties, directed=directed)
     calib = default_calibration(cfg)
     r_cal, r_gate = rng.spawn(2)
     if cfg.imputation.calibrate:

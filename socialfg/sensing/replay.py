@@ -82,7 +82,8 @@ def scan_frames(traj: Trajectories, obstacles: Obstacles, robot_id: int, *, cfg:
         ids = traj.agent_id[sl]
         keep = ids != robot_id
         ids, pos, vel = ids[keep], traj.pos[sl][keep], traj.vel[sl][keep]
-        heading = heading_from_velocity(vel, ids, still_speed_mps=cfg.still_speed_mps)
+        heading = heading_from_velocity(vel, ids, still_speed_mps=cfg.still_speed_mps,
+                                        no_heading=0.0)  # a body needs some orientation
         t = float(path.t[k])
         pose = np.array([path.pos[k, 0], path.pos[k, 1], path.heading[k]])
         circles, owner = body_circles(pos, vel, heading, ids, t, cfg=cfg)

@@ -73,7 +73,7 @@ def robot_path(traj: Trajectories, agent_id: int, *, cfg: SensingConfig) -> Robo
     vel = traj.vel[rows]
     smooth = smooth_velocity(t, vel, window_s=cfg.heading_smoothing_s)
     heading = heading_from_velocity(smooth, np.zeros(len(rows), dtype=np.int64),
-                                    still_speed_mps=cfg.still_speed_mps)
+                                    still_speed_mps=cfg.still_speed_mps, no_heading=0.0)
     return RobotPath(frame=traj.frame[rows], t=t, pos=traj.pos[rows], heading=heading, vel=vel,
                      replaced_id=int(agent_id))
 

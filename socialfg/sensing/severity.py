@@ -81,7 +81,8 @@ def scene_occlusion(traj: Trajectories, obstacles: Obstacles, robot_ids: NDArray
     """
     if frame_stride < 1:
         raise InputError(f"scene_occlusion: frame_stride must be >= 1, found {frame_stride}")
-    heading = heading_from_velocity(traj.vel, traj.agent_id, still_speed_mps=cfg.still_speed_mps)
+    heading = heading_from_velocity(traj.vel, traj.agent_id, still_speed_mps=cfg.still_speed_mps,
+                                    no_heading=0.0)  # a body needs some orientation
     out: list[NDArray] = []
     for rid in np.asarray(robot_ids, dtype=np.int64).reshape(-1):
         path = robot_path(traj, int(rid), cfg=cfg)

@@ -40,7 +40,8 @@ def window_arrays(rows: Sequence[TrackRows], ids: NDArray, *, still_speed_mps: f
         ids: (M,) int64 the agents wanted (e.g. the current step's ``track_id``).
         still_speed_mps: below this speed an agent's heading is held from its last moving step.
     Returns:
-        (W, M, 2) positions (NaN where an agent is absent from a step) and (W, M) headings, radians.
+        (W, M, 2) positions (NaN where an agent is absent from a step) and (W, M) headings, radians
+        (NaN for an agent that does not move in the window: no heading).
     """
     ids = np.asarray(ids)
     w, m = len(rows), len(ids)
@@ -75,6 +76,11 @@ def classify_window(pos_w: NDArray, heading_w: NDArray, *, cfg: TiesConfig) -> t
 
     A tie that fails 1, 2 or 3 is absent.
 
+    Choice (rule 3 for people who stand still): an agent with no heading (NaN, it never moved:
+    :func:`~socialfg.geometry.heading_from_velocity`) has "a similar orientation" only to another
+    agent without one. Two people standing together pass (a standing group); a stander and a walker
+    fail, whatever the walker's direction, so the class does not depend on the world's axes.
+
     Choice: the paper asks for the rules over "the last t_c time-steps" but says nothing about
     agents missing from part of the window (tracks start, sensors drop). We require the pair in the
     current frame for any tie, and presence in ``min_presence`` (default 80 %) of the rows for a
@@ -84,7 +90,8 @@ def classify_window(pos_w: NDArray, heading_w: NDArray, *, cfg: TiesConfig) -> t
 
     Args:
         pos_w: (W, M, 2) float64, metres, world frame; NaN where an agent is absent.
-        heading_w: (W, M) float64, radians, world frame; ignored where the agent is absent.
+        heading_w: (W, M) float64, radians, world frame; NaN = no heading; ignored where the agent
+            is absent.
         cfg: ``r_max_m``, ``eps_l_m``, ``eps_theta_deg``, ``min_presence``.
     Returns:
         tie: (M, M) bool, symmetric, False on the diagonal.
@@ -119,10 +126,13 @@ def classify_window(pos_w: NDArray, heading_w: NDArray, *, cfg: TiesConfig) -> t
     ok = (both.sum(axis=0) >= need) & ~(dist >= cfg.r_max_m).any(axis=0)
     # Rule 2: distance range over the common rows (fmax/fmin skip NaN).
     ok &= (np.fmax.reduce(dist, axis=0) - np.fmin.reduce(dist, axis=0)) < cfg.eps_l_m
-    # Rule 3: |wrap(theta_i - theta_j)| < eps_theta  <=>  cos(theta_i - theta_j) > cos(eps_theta).
+    # Rule 3: |wrap(theta_i - theta_j)| < eps_theta  <=>  cos(theta_i - theta_j) > cos(eps_theta);
+    # an agent with no heading (NaN: never moved) agrees only with another one without.
     c, s = np.cos(hd), np.sin(hd)
     cos_d = c[:, ii] * c[:, jj] + s[:, ii] * s[:, jj]
-    ok &= ~(both & ~(cos_d > math.cos(math.radians(cfg.eps_theta_deg)))).any(axis=0)
+    free_i, free_j = np.isnan(hd[:, ii]), np.isnan(hd[:, jj])
+    same = np.where(free_i | free_j, free_i & free_j, cos_d > math.cos(math.radians(cfg.eps_theta_deg)))
+    ok &= ~(both & ~same).any(axis=0)
 
     strong[ii[ok], jj[ok]] = True
     strong |= strong.T
@@ -145,12 +155,19 @@ def window_frames(traj: Trajectories, *, cfg: TiesConfig) -> tuple[int, int]:
     return step, int(round(cfg.t_c_s * rate_hz)) + 1
 
 
-def dataset_ties(traj: Trajectories, *, cfg: TiesConfig, frame_stride: int = 1) -> tuple[NDArray, NDArray]:
+def dataset_ties(traj: Trajectories, *, cfg: TiesConfig,
+                 frame_stride: int = 1) -> tuple[NDArray, NDArray, NDArray]:
     """Every tie of a trajectory table: its vector (Eq. 1) and class, paper §Social Ties.
 
     For every frame of the table (every ``frame_stride``-th one) and every ordered pair (i, j)
     with a tie at that frame (:func:`classify_window`), the tie vector delta(x_i, x_j) in i's frame,
     with i's heading taken from its velocity (held while still).
+
+    Choice: when i never moves in the table it has no heading and the direction of the tie is
+    undefined; such a tie is *direction-free* (``directed`` False) and its vector is given as
+    ``(|x_j - x_i|, 0)``. The histograms spread it over every direction at its distance
+    (:func:`~socialfg.ties.histogram.tie_model_from_samples`), so what is learned does not depend on
+    how the recording's axes are laid.
 
     Choice: the window spans ``round(t_c * rate) + 1`` rows on the table's regular frame grid
     (step = median positive frame difference, rate = fps / step); missing frames and frames before
@@ -165,13 +182,14 @@ def dataset_ties(traj: Trajectories, *, cfg: TiesConfig, frame_stride: int = 1) 
     Returns:
         delta: (N, 2) float64, metres, frame of agent i (x forward, y left).
         strong: (N,) bool, True for strong ties, False for absent ones.
+        directed: (N,) bool, False where agent i has no heading (``delta`` is then ``(r, 0)``).
     Raises:
         InputError: ``frame_stride`` < 1.
     """
     if frame_stride < 1:
         raise InputError(f"dataset_ties: frame_stride must be >= 1, found {frame_stride}")
     if len(traj) == 0:
-        return np.zeros((0, 2)), np.zeros(0, dtype=bool)
+        return _no_ties()
     step, w = window_frames(traj, cfg=cfg)
     heading = heading_from_velocity(traj.vel, traj.agent_id, still_speed_mps=cfg.still_speed_mps)
 
@@ -187,7 +205,7 @@ def dataset_ties(traj: Trajectories, *, cfg: TiesConfig, frame_stride: int = 1) 
     present = np.isfinite(pos[:, :, 0])
 
     eval_slots = np.unique(slot)[::frame_stride]
-    deltas, strongs = [], []
+    deltas, strongs, directed = [], [], []
     for s in eval_slots:
         idx = np.flatnonzero(present[s])  # agents present now: only they can have a tie
         if len(idx) < 2:
@@ -203,12 +221,21 @@ def dataset_ties(traj: Trajectories, *, cfg: TiesConfig, frame_stride: int = 1) 
         if len(ii) == 0:
             continue
         gi, gj = idx[ii], idx[jj]
-        deltas.append(social_tie(pos[s, gi], hd[s, gi], pos[s, gj]))
+        free = np.isnan(hd[s, gi])
+        d = social_tie(pos[s, gi], np.where(free, 0.0, hd[s, gi]), pos[s, gj])
+        d[free] = np.stack([np.hypot(d[free, 0], d[free, 1]), np.zeros(int(free.sum()))], axis=1)
+        deltas.append(d)
         strongs.append(strong[ii, jj])
+        directed.append(~free)
     if not deltas:
-        return np.zeros((0, 2)), np.zeros(0, dtype=bool)
+        return _no_ties()
     delta = np.concatenate(deltas)
     is_strong = np.concatenate(strongs)
-    logger.debug("dataset_ties: %d ties (%d strong) over %d frames, window %d rows",
-                 len(delta), int(is_strong.sum()), len(eval_slots), w)
-    return delta, is_strong
+    is_directed = np.concatenate(directed)
+    logger.debug("dataset_ties: %d ties (%d strong, %d direction-free) over %d frames, window %d rows",
+                 len(delta), int(is_strong.sum()), int((~is_directed).sum()), len(eval_slots), w)
+    return delta, is_strong, is_directed
+
+
+def _no_ties() -> tuple[NDArray, NDArray, NDArray]:
+    return np.zeros((0, 2)), np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)

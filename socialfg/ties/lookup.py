@@ -68,6 +68,11 @@ class TieLookup:
        rotation invariant, so filtering in the agent frame equals filtering in the world frame);
     3. values are floored at :data:`LOG_FLOOR` and the log is stored.
 
+    Each kind also has a *direction-free* raster, for an agent with no heading (NaN: it never
+    moved): the same steps on the histogram averaged over its angular bins, a map of the distance
+    alone. Its raster is symmetric under quarter turns and mirror images, so lookups from such an
+    agent turn with the scene (choice: docs/choices.md, "People standing still").
+
     Choice: nodes with ``r > r_max`` are set to log 1 = 0 after filtering: the paper only uses
     agents within ``r_max`` of a query point, so an agent contributes no term beyond ``r_max``.
     Lookups take the nearest raster node (the raster is finer than the grid and already smooth
@@ -101,35 +106,42 @@ class TieLookup:
         n_r, n_t = model.strong.shape
         ir = np.clip(np.searchsorted(model.r_edges, r, side="right") - 1, 0, n_r - 1)
         it = np.clip(np.searchsorted(model.theta_edges, th, side="right") - 1, 0, n_t - 1)
-        rasters = []
-        for kind in KINDS:
-            lin = np.where(inside, mean_one_density(model, kind)[ir, it], model.padding)
-            if self.sensor_sigma_m > 0:
-                lin = gaussian_filter(lin, sigma=self.sensor_sigma_m * self.cells_per_m,
-                                      mode="constant", cval=model.padding)
-            lg = np.log(np.maximum(lin, LOG_FLOOR))
-            lg[r > self.r_max_m] = 0.0
-            rasters.append(lg)
-        self._log = np.stack(rasters)  # (2, size, size), [kind, y node, x node]
+        dens = [mean_one_density(model, kind) for kind in KINDS]
+        directed = [np.where(inside, d[ir, it], model.padding) for d in dens]
+        free = [np.where(inside, d.mean(axis=1)[ir], model.padding) for d in dens]  # equal-angle bins
+        rasters = [self._log_raster(lin, r) for lin in directed + free]
+        self._log = np.stack(rasters)  # (4, size, size), [strong, absent, strong free, absent free]
         self._log.setflags(write=False)
-        self._flat = self._log.reshape(2, -1)
+        self._flat = self._log.reshape(4, -1)
+        self._flat_all = self._log.reshape(-1)
         self._size = size
-        self._box_cache: dict[tuple[float, float], NDArray] = {}
+        self._box_cache: dict[tuple[float, float | None], NDArray] = {}
         self._disk_cache: dict[float, NDArray] = {}
         self._disk_cache_f: dict[float, tuple[NDArray, NDArray]] = {}
 
+    def _log_raster(self, lin: NDArray, r: NDArray) -> NDArray:
+        """Steps 2-3 of the construction: sensor filter, floor, log; 0 beyond ``r_max``."""
+        if self.sensor_sigma_m > 0:
+            lin = gaussian_filter(lin, sigma=self.sensor_sigma_m * self.cells_per_m,
+                                  mode="constant", cval=self.model.padding)
+        lg = np.log(np.maximum(lin, LOG_FLOOR))
+        lg[r > self.r_max_m] = 0.0
+        return lg
+
     # -- raw raster access -------------------------------------------------------------------
 
-    def raster(self, kind: str) -> NDArray:
-        """(S, S) float64 log raster of ``kind``, agent frame, indexed ``[y node, x node]``."""
-        return self._log[_kind_index(kind)]
+    def raster(self, kind: str, *, directed: bool = True) -> NDArray:
+        """(S, S) float64 log raster of ``kind``, agent frame, indexed ``[y node, x node]``
+        (``directed=False``: the direction-free raster of an agent with no heading)."""
+        return self._log[_kind_index(kind) + (0 if directed else 2)]
 
-    def _local_log(self, local: NDArray) -> NDArray:
+    def _local_log(self, local: NDArray, *, directed: bool = True) -> NDArray:
         """Nearest-node log values of both kinds at agent-frame points (..., 2) -> (2, ...)."""
         u = np.clip(local[..., 0] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
         v = np.clip(local[..., 1] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
         k = v.astype(np.int64) * self._size + u.astype(np.int64)
-        return np.stack([self._flat[0][k], self._flat[1][k]])
+        first = 0 if directed else 2
+        return np.stack([self._flat[first][k], self._flat[first + 1][k]])
 
     def _offset_log(self, oy: NDArray, ox: NDArray, grid_cpm: float, heading: NDArray,
                     shift: NDArray) -> tuple[NDArray, NDArray]:
@@ -137,16 +149,20 @@ class TieLookup:
 
         Agent i sees cell offset ``d = (ox, oy) / grid_cpm + shift_i`` (world frame, metres) at
         :math:`R_i^\top d`; the raster node is the nearest one. Offsets must stay inside the
-        raster (checked by :meth:`disk_offsets`).
+        raster (checked by :meth:`disk_offsets`). An agent with no heading (NaN) reads the
+        direction-free rasters, unrotated.
 
         Args:
             oy, ox: (n,) float64 cell offsets.
             grid_cpm: grid cells per metre.
-            heading: (M,) radians.
+            heading: (M,) radians; NaN = no heading.
             shift: (M, 2) metres, world frame.
         Returns:
             two (M, n) float64 arrays, strong and absent.
         """
+        free = np.isnan(heading)
+        if free.any():
+            heading = np.where(free, 0.0, heading)
         c = np.cos(heading)[:, None]
         s = np.sin(heading)[:, None]
         sc = self.cells_per_m / grid_cpm
@@ -162,6 +178,9 @@ class TieLookup:
         k = uy.astype(np.int64)
         k *= self._size
         k += ux.astype(np.int64)
+        if free.any():  # rows of agents without a heading: the direction-free rasters (2 and 3)
+            k += np.where(free, 2 * self._size**2, 0)[:, None]
+            return np.take(self._flat_all, k), np.take(self._flat_all, k + self._size**2)
         return np.take(self._flat[0], k), np.take(self._flat[1], k)
 
     # -- public lookups ----------------------------------------------------------------------
@@ -172,15 +191,17 @@ class TieLookup:
         Args:
             kind: ``"strong"`` or ``"absent"``.
             pos_i: (2,) float64, metres, world frame.
-            heading_i: radians, world frame.
+            heading_i: radians, world frame; NaN = no heading (the direction-free map).
             points: (n, 2) float64, metres, world frame.
         Returns:
             (n,) float64 log values (nearest raster node); 0 (log of the padding 1) beyond
             :attr:`support_m`.
         """
         k = _kind_index(kind)
-        local = to_local(np.asarray(points, dtype=np.float64).reshape(-1, 2), pos_i, heading_i)
-        return self._local_log(local)[k]
+        directed = not math.isnan(heading_i)
+        local = to_local(np.asarray(points, dtype=np.float64).reshape(-1, 2), pos_i,
+                         heading_i if directed else 0.0)
+        return self._local_log(local, directed=directed)[k]
 
     def disk_offsets(self, cells_per_m: float) -> NDArray:
         """(n, 2) int64 ``(dy, dx)`` cell offsets covering every cell within :attr:`support_m` of
@@ -211,7 +232,7 @@ class TieLookup:
         Args:
             grid: the occupancy grid.
             pos: (M, 2) float64, metres, world frame.
-            heading: (M,) float64, radians, world frame.
+            heading: (M,) float64, radians, world frame; NaN = no heading.
         Returns:
             iy, ix: (M,) int64 cell of each agent (may lie off the grid);
             log_strong, log_absent: (M, n) float64 at the cells ``(iy + dy, ix + dx)`` for the
@@ -240,12 +261,12 @@ class TieLookup:
 
         Args:
             cells_per_m: the occupancy grid's resolution.
-            heading: radians, world frame.
+            heading: radians, world frame; NaN = no heading (a still community).
         Returns:
             (3, B, B) float64, ``[kind, dy + R, dx + R]`` with ``B = 2R + 1``; kind 0 = strong,
             1 = absent, 2 = strong - absent.
         """
-        key = (float(cells_per_m), float(heading))
+        key = (float(cells_per_m), None if math.isnan(heading) else float(heading))
         box = self._box_cache.get(key)
         if box is None:
             m = self.box_radius(cells_per_m)

@@ -5,6 +5,7 @@ import pytest
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
 from socialfg.imputation import build_state, occupancy_map
+from socialfg.imputation.occupancy import agent_headings
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections, GridSpec, TieModel
 
@@ -81,7 +82,7 @@ def test_single_agent_term_matches_lookup_by_hand():
     cfg = ImputationConfig(min_separation_m=0.0)
     cal = Calibration(0.7, 0.2)
     q = occupancy_map(det, com1, blind, lk, cal, cfg=cfg).q
-    head = np.arctan2(det.vel[0, 1], det.vel[0, 0])
+    head = agent_headings(det.vel, np.zeros(1, np.int64), det.vel)[0]  # NaN when slow: no heading
     pts = GRID.centers().reshape(-1, 2)
     lg = lk.log_values("strong", det.pos[0], head, pts).reshape(GRID.shape)
     ref = blind.p_unseen / (1 + np.exp(-(0.7 * lg + 0.2)))

@@ -65,16 +65,13 @@ Properties, and why each should hold:
      goes to the nearest detection's community, not to the lowest label: this was the first
      invariance found failing here).
 
-   Invariances that fail (``xfail(strict=True)`` tests below, each a minimal deterministic case):
+   * with people standing still: an agent that never moves has *no heading* (NaN; it was given
+     heading 0 in the world frame, so tie classes and q turned with the world's axes, found here):
+     a standing/walking pair fails rule 3 and two standing people pass it, and a still detection
+     in a still community reads the direction-free tie maps (deterministic cases below).
 
-   * rotations, tie classes with a still person: an agent that does not move during the window
-     gets heading 0 *in the world frame* (``ties.window_arrays`` via
-     ``geometry.heading_from_velocity``), so rule 3 (headings within 45 deg) of a standing/walking
-     pair holds or not depending on the scene's orientation;
-   * quarter turns with still people: a detection slower than 0.1 m/s in a community slower
-     than 0.1 m/s gets heading 0 *in the world frame* (``occupancy.agent_headings``; virtual
-     agents of such a community likewise, ``build_state``), so its anisotropic tie maps do not
-     turn with the scene and q is not rotation equivariant;
+   Invariances that do not hold (``xfail(strict=True)`` below):
+
    * quarter turns, hypotheses: the draw inverts the cumulative sum of q over the active cells in
      row-major order, which a rotation reorders, so the same seed draws other cells (the
      hypotheses are equal in distribution only). Not a bug; documented.
@@ -571,31 +568,39 @@ def test_virtual_agent_velocity_does_not_depend_on_listing_order(social):
     np.testing.assert_array_equal(h1.vel[0], h0.vel[0])  # was (-1, 0) listed first vs (1, 0): argmax's lowest label
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "ties.window_arrays -> geometry.heading_from_velocity: an agent that never moves in the window gets "
-    "heading 0 in the world frame, so rule 3 (headings within 45 deg) of a still/walking pair depends "
-    "on the scene's orientation"))
 def test_tie_class_of_a_standing_and_a_walking_person_invariant_under_a_quarter_turn():
-    """One person stands, another walks past 1 m away at 0.3 m/s (distance varies 0.3 m < eps_l):
-    strong when the walker heads along world +x (heading 0 = the stander's), absent turned by 90 deg."""
+    """One person stands, another walks past 1 m away at 0.3 m/s (distance varies 0.3 m < eps_l).
+    The stander has no heading, so rule 3 fails whichever way the walker heads: absent, turned or
+    not (was: strong when the walker headed along world +x, the stander's heading 0)."""
     world = _people([[0.0, 0.0], [0.0, 1.0]], [[0.0, 0.0], [0.3, 0.0]])
-    _, strong0 = tie_classes(world)
-    _, strong1 = tie_classes(transformed(world, k=1))
-    assert strong0[0, 1]
-    np.testing.assert_array_equal(strong1, strong0)  # fails: absent after the turn
+    for k in range(4):
+        tie, strong = tie_classes(transformed(world, k=k))
+        assert tie[0, 1] and not strong[0, 1], k
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "occupancy.agent_headings: a still detection in a still community gets heading 0 in the world "
-    "frame, so its anisotropic tie maps do not turn with the scene"))
-def test_q_equivariant_under_a_quarter_turn_with_a_still_person(social):
+def test_tie_class_of_two_standing_people_is_strong_whatever_the_turn():
+    """Two people standing 1 m apart: a strong tie (both without heading agree), at every turn."""
+    world = _people([[0.0, 0.0], [0.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]])
+    for k in range(4):
+        tie, strong = tie_classes(transformed(world, k=k))
+        assert strong[0, 1] and strong[1, 0], k
+
+
+@pytest.mark.parametrize("n_still", [1, 2], ids=["alone", "with-a-walker"])
+def test_q_equivariant_under_a_quarter_turn_with_a_still_person(social, n_still):
+    """A still detection in a still community reads the direction-free tie maps (was: heading 0 in
+    the world frame, so up to 31 % of q's cells changed under a quarter turn)."""
     model, lookup = social
-    world = _people([[1.5, 0.5]], [[0.0, 0.0]])
-    strong = np.zeros((1, 1), bool)
+    # Off the grid's cell edges (1/8 m): a point on an edge falls in another cell once turned.
+    pos = [[1.53, 0.47], [-2.03, 2.47]][:n_still] + [[0.53, -2.03]]
+    vel = [[0.0, 0.0], [0.02, -0.03]][:n_still] + [[0.8, 0.6]]
+    world = _people(pos, vel)
+    strong = np.zeros((len(pos), len(pos)), bool)
     _, o0, _ = run_impute(world, strong, _open_field(world.robot), lookup, model.calibration, seed=0)
-    moved = transformed(world, k=1)
-    _, o1, _ = run_impute(moved, strong, _open_field(moved.robot), lookup, model.calibration, seed=0)
-    np.testing.assert_allclose(o1.q, turned_grid(o0.q, 1), rtol=0, atol=1e-9)  # fails
+    for k in (1, 2, 3):
+        moved = transformed(world, k=k)
+        _, o1, _ = run_impute(moved, strong, _open_field(moved.robot), lookup, model.calibration, seed=0)
+        np.testing.assert_allclose(o1.q, turned_grid(o0.q, k), rtol=0, atol=1e-9)
 
 
 @pytest.mark.xfail(strict=True, reason=(

@@ -82,7 +82,7 @@ def test_hermes_corridor_occlusion_is_severe():
 
     others = np.arange(rows.start, rows.stop)
     others = others[traj.agent_id[others] != robot]
-    heading = heading_from_velocity(traj.vel, traj.agent_id, still_speed_mps=CFG.still_speed_mps)
+    heading = heading_from_velocity(traj.vel, traj.agent_id, still_speed_mps=CFG.still_speed_mps, no_heading=0.0)
     ids = traj.agent_id[others]
     circles, owner = body_circles(traj.pos[others], traj.vel[others], heading[others], ids,
                                   float(path.t[k]), cfg=CFG)

@@ -114,7 +114,7 @@ def test_window_frames_from_frame_spacing():
 
 
 def test_dataset_ties_side_by_side():
-    delta, strong = dataset_ties(side_by_side_table(), cfg=CFG)
+    delta, strong, _ = dataset_ties(side_by_side_table(), cfg=CFG)
     # 31 frames x 2 ordered pairs; the window (11 rows, 9 needed) is full enough from frame 8 on.
     assert delta.shape == (62, 2) and strong.sum() == 2 * (31 - 8)
     left = delta[:, 1] > 0
@@ -123,7 +123,7 @@ def test_dataset_ties_side_by_side():
 
 
 def test_dataset_ties_frame_stride_and_errors():
-    delta, strong = dataset_ties(side_by_side_table(), cfg=CFG, frame_stride=10)
+    delta, strong, _ = dataset_ties(side_by_side_table(), cfg=CFG, frame_stride=10)
     assert len(delta) == 2 * 4  # frames 0, 10, 20, 30
     with pytest.raises(InputError):
         dataset_ties(side_by_side_table(), cfg=CFG, frame_stride=0)
@@ -133,8 +133,38 @@ def test_dataset_ties_frame_stride_and_errors():
 def test_dataset_ties_missing_frames_count_as_absence(gap, n_strong):
     tr = side_by_side_table()
     keep = ~((tr.frame >= 20) & (tr.frame < 20 + gap) & (tr.agent_id == 2))  # agent 2 unseen
-    delta, strong = dataset_ties(tr.select(keep), cfg=CFG)
+    delta, strong, _ = dataset_ties(tr.select(keep), cfg=CFG)
     assert len(delta) == 62 - 2 * gap
     # Strong on frames 8..19; afterwards a window holding all `gap` missing rows has 11 - gap
     # present rows: 8 < 9 needed (absent up to frame 30), 9 >= 9 (strong again from frame 20 + gap).
     assert strong.sum() == n_strong
+
+
+def _standing_table(walker_vel=(0.0, 0.0), n_frames=31, fps=10.0):
+    """Agent 1 stands at the origin; agent 2 stands (or walks at ``walker_vel``) from (0, 0.8)."""
+    frame = np.repeat(np.arange(n_frames), 2)
+    aid = np.tile([1, 2], n_frames)
+    t = frame / fps
+    v2 = np.asarray(walker_vel, dtype=np.float64)
+    pos = np.where((aid == 1)[:, None], 0.0, [0.0, 0.8] + t[:, None] * v2)
+    vel = np.where((aid == 1)[:, None], 0.0, np.broadcast_to(v2, (len(frame), 2)))
+    return Trajectories(frame, t, aid, pos, vel, fps, "standing")
+
+
+def test_dataset_ties_of_people_who_never_move_are_direction_free():
+    """Two people standing 0.8 m apart: strong (both without heading), direction-free, vector (0.8, 0)."""
+    delta, strong, directed = dataset_ties(_standing_table(), cfg=CFG)
+    assert len(delta) == 62 and strong.sum() == 2 * (31 - 8) and not directed.any()
+    np.testing.assert_allclose(delta, np.tile([0.8, 0.0], (62, 1)), atol=1e-12)
+
+
+def test_a_stander_and_a_walker_fail_rule_three_in_any_direction():
+    """The walker drifts 0.2 m over the window (rules 1-2 hold); rule 3 fails for every direction
+    of walk, and only the walker's ties are directed."""
+    for ang in (0.0, np.pi / 2, 2.0):
+        v = 0.2 * np.array([np.cos(ang), np.sin(ang)])  # 0.2 m/s: 0.2 m per 1 s window < eps_l
+        tr = _standing_table(walker_vel=v, n_frames=12)
+        delta, strong, directed = dataset_ties(tr, cfg=CFG)
+        assert not strong.any(), ang
+        first = np.tile([1, 2], 12)  # i of each (i, j) row: frames in order, pairs (1, 2) then (2, 1)
+        np.testing.assert_array_equal(directed, first == 2)

@@ -1,10 +1,14 @@
 """Tie histograms: binning, normalisation, mean-1 maps."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from socialfg.config import TiesConfig
+from socialfg.data.eth import load_eth
 from socialfg.errors import InputError, ShapeError
-from socialfg.ties import mean_one, polar_edges, tie_model_from_samples
+from socialfg.ties import learn_tie_model, mean_one, polar_edges, tie_model_from_samples
+from socialfg.types import Trajectories
 
 CFG = TiesConfig()
 
@@ -68,3 +72,29 @@ def test_errors():
         tie_model_from_samples(np.zeros((3, 2)), np.zeros(2, dtype=bool), cfg=CFG)
     with pytest.raises(ShapeError):
         tie_model_from_samples(np.full((1, 2), np.nan), np.ones(1, dtype=bool), cfg=CFG)
+
+
+def test_a_direction_free_sample_is_spread_over_its_ring():
+    """A sample whose first agent has no heading counts 1/Bt in every angular bin at its distance."""
+    model = tie_model_from_samples(np.array([[1.1, 0.0]]), np.array([True]), cfg=TiesConfig(smoothing_bins=0),
+                                   directed=np.array([False]))
+    ring = model.strong[4]  # r in [1.0, 1.25)
+    np.testing.assert_allclose(ring, ring[0], rtol=1e-12)
+    assert ring[0] > 0 and np.all(np.delete(model.strong, 4, axis=0) == 0)
+    assert np.sum(model.strong * model.bin_areas()) == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ShapeError):
+        tie_model_from_samples(np.zeros((2, 2)), np.zeros(2, bool), cfg=CFG, directed=np.zeros(3, bool))
+
+
+def test_histograms_learned_on_a_turned_recording_are_the_same():
+    """ETH hotel (people standing at the tram stop: 305 of its 5,210 ties at stride 5 start from
+    someone who never moves) turned by 0.7 rad and shifted: the same histograms, bin for bin.
+    With heading 0 for who never moves they differed."""
+    tr = load_eth(Path(__file__).resolve().parents[2] / "data/raw/ETH/seq_hotel/obsmat.txt")
+    rot = np.array([[np.cos(0.7), -np.sin(0.7)], [np.sin(0.7), np.cos(0.7)]])
+    turned = Trajectories(tr.frame, tr.t, tr.agent_id, tr.pos @ rot.T + [3.0, -2.0], tr.vel @ rot.T, tr.fps,
+                          tr.source)
+    m0, m1 = (learn_tie_model(t, cfg=CFG, frame_stride=5) for t in (tr, turned))
+    assert (m0.n_strong, m0.n_absent) == (m1.n_strong, m1.n_absent) == (1314, 3896)
+    np.testing.assert_allclose(m1.strong, m0.strong, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m1.absent, m0.absent, rtol=0, atol=1e-12)

@@ -98,3 +98,44 @@ def test_bad_kind_raises():
     lk = TieLookup(_ahead_model(), cells_per_m=8, sensor_sigma_m=0.1)
     with pytest.raises(InputError):
         lk.log_values("weak", np.zeros(2), 0.0, np.zeros((1, 2)))
+
+
+def test_direction_free_raster_depends_on_distance_only():
+    """An agent with no heading (NaN) reads the angular average of the histogram: the same value at
+    every bearing for one distance, exactly so under quarter turns and mirror images."""
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    for kind in ("strong", "absent"):
+        iso = lk.raster(kind, directed=False)
+        np.testing.assert_allclose(iso, np.rot90(iso), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(iso, iso.T, rtol=0, atol=1e-12)
+    ang = np.linspace(-np.pi, np.pi, 73)
+    ring = np.stack([np.cos(ang), np.sin(ang)], axis=1) * 1.0 + [2.0, 3.0]
+    vals = lk.log_values("strong", np.array([2.0, 3.0]), np.nan, ring)
+    assert np.ptp(vals) < 0.05 * abs(vals.mean())  # nearest raster nodes differ by < 1/32 m
+    # The mass 1 m ahead (2 of 36 bins) spread over the ring: weaker than ahead, above nothing.
+    ahead = lk.log_values("strong", np.array([2.0, 3.0]), 0.0, ring[36:37])
+    assert 0.0 < vals.mean() < ahead[0]
+
+
+def test_direction_free_lookups_agree_across_paths():
+    """Grid disks, centred boxes and point lookups give the same direction-free values, and an
+    agent with a heading beside one without keeps its own (directed) values."""
+    lk = TieLookup(_ahead_model(), cells_per_m=16, sensor_sigma_m=0.1)
+    grid = GridSpec.around(np.zeros(2), half_size_m=8, cells_per_m=8)
+    pos = np.array([grid.origin + (np.array([60, 70]) + 0.5) / 8, [1.3, -0.7]])  # the first on a cell centre
+    head = np.array([np.nan, 0.4])
+    iy, ix, ls, la = lk.grid_disk_values(grid, pos, head)
+    off = lk.disk_offsets(8)
+    for i in range(2):
+        cells = np.stack([grid.origin[0] + (ix[i] + off[:, 1] + 0.5) / 8,
+                          grid.origin[1] + (iy[i] + off[:, 0] + 0.5) / 8], 1)
+        for kind, got in (("strong", ls[i]), ("absent", la[i])):
+            ref = lk.log_values(kind, pos[i], head[i], cells)
+            assert np.mean(np.isclose(got, ref, atol=1e-9)) > 0.999
+        if i == 0:  # the direction-free map is not the directed one at heading 0
+            assert not np.allclose(ls[0], lk.log_values("strong", pos[0], 0.0, cells))
+    box = lk.centered_box(8, np.nan)
+    m = lk.box_radius(8)
+    np.testing.assert_array_equal(box[0, off[:, 0] + m, off[:, 1] + m], ls[0])
+    np.testing.assert_array_equal(box[1, off[:, 0] + m, off[:, 1] + m], la[0])
+    assert lk.centered_box(8, float("nan")) is box  # one cache entry for "no heading"
