@@ -9,7 +9,9 @@ the same robots and frames:
 - ``ties_ungated``: ``ties`` with ``imputation.gate = false`` (the paper's always-impute method).
 
 Per method: MSE, MSE on unseen cells, cross-entropy of the occupancy map on the unseen cells within
-r_nav, hidden-person recall and precision, run time per frame; the ties' reliability diagram.
+r_nav, hidden-person recall and precision, run time per frame; the ties' reliability diagram. The
+``/ vanilla`` column says ``worse`` or ``better`` where the per-robot paired MSE difference is
+beyond the robots' noise (one-sided 95 % Student bound, :mod:`socialfg.evaluation.paired`).
 Writes ``fig_mse.png`` (MSE per robot), ``fig_mse.csv`` (per robot and method), ``fig_reliability.png``,
 ``table.json`` / ``table.md`` (the README table), one ``summary_<dataset>.json`` per run and
 ``config.json``. Runtime: about 12 minutes in one process (7 with ``--workers 2``); datasets are resumable (per robot) and run in
@@ -32,6 +34,7 @@ from socialfg.config import Config, load_config, merge_config, to_dict
 from socialfg.data import load_scene
 from socialfg.evaluation.executor import run_tasks
 from socialfg.evaluation.io import write_csv, write_json
+from socialfg.evaluation.paired import paired_verdict
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.evaluation.runner import evaluate
 from socialfg.plotting.figures import plot_reliability
@@ -54,13 +57,25 @@ def _row(name: str, summary: dict, method: str, src: str) -> dict:
             "precision": m["hidden_precision"], "n_virtual": m["n_virtual_mean"], "ms_per_frame": ms}
 
 
-def markdown(rows: list[dict]) -> str:
+def verdict(per_robot: list[dict], dataset: str, method: str) -> str:
+    """``worse`` / ``better`` than vanilla beyond the robots' noise, or "" (:mod:`socialfg.evaluation.paired`);
+    a pooled "FAMILY (all runs)" row pairs every robot of the family's runs."""
+    family = dataset.removesuffix(" (all runs)") if dataset.endswith(" (all runs)") else None
+    mine = [r for r in per_robot if (r["dataset"].startswith(family) if family else r["dataset"] == dataset)]
+    ref = {(r["dataset"], r["robot"]): r["mse"] for r in mine if r["method"] == "vanilla"}
+    pairs = [(r["mse"], ref[(r["dataset"], r["robot"])]) for r in mine
+             if r["method"] == method and (r["dataset"], r["robot"]) in ref]
+    return paired_verdict(*zip(*pairs)) if len(pairs) >= 2 and method != "vanilla" else ""
+
+
+def markdown(rows: list[dict], per_robot: list[dict]) -> str:
     fmt = lambda x, p=3: "–" if x is None else f"{x:.{p}f}"  # noqa: E731
     lines = ["| dataset | method | MSE | / vanilla | MSE unseen | cross-entropy | recall | precision | virtual | "
              "ms/frame |", "|---|---|---|---|---|---|---|---|---|---|"]
     van = {r["dataset"]: r["mse"] for r in rows if r["method"] == "vanilla"}  # pooled rows: recall not pooled
     for r in rows:
-        lines.append(f"| {r['dataset']} | {r['method']} | {r['mse']:.4f} | {r['mse'] / van[r['dataset']]:.3f} | "
+        ratio = f"{r['mse'] / van[r['dataset']]:.3f} {verdict(per_robot, r['dataset'], r['method'])}".strip()
+        lines.append(f"| {r['dataset']} | {r['method']} | {r['mse']:.4f} | {ratio} | "
                      f"{r['mse_unseen']:.4f} | {r['cross_entropy']:.3f} | {fmt(r['recall'], 2)} | "
                      f"{fmt(r['precision'], 2)} | {r['n_virtual']:.1f} | {r['ms_per_frame']:.1f} |")
     return "\n".join(lines) + "\n"
@@ -178,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     write_json(args.out / "table.json", {"seed": cfg.seed, "robots": robots, "max_frames": frames,
                                          "hypotheses": hyps, "rows": rows, "reliability": reliab,
                                          "tracking": tracking})
-    (args.out / "table.md").write_text(markdown(rows))
+    (args.out / "table.md").write_text(markdown(rows, per_robot))
     (args.out / "tracking.md").write_text(tracking_markdown(tracking))
     write_csv(args.out / "fig_mse.csv", per_robot, ["dataset", "robot", "density", "method", "mse"])
     groups = {"HERMES": [r for r in per_robot if r["dataset"].startswith("HERMES")],
@@ -194,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     fig = new_figure(figsize=(5.0, 4.5))
     plot_reliability(fig.add_subplot(1, 1, 1), reliab)
     save_figure(fig, args.out / "fig_reliability.png")
-    print(markdown(rows))
+    print(markdown(rows, per_robot))
     print(tracking_markdown(tracking))
     return 0
 

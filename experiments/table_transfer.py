@@ -17,7 +17,8 @@ training part, is put in, as ``smooth`` builds one from the recording itself.
 
 The noise bound: robots are the unit. With :math:`d_r` the MSE of the method minus that of
 ``vanilla`` on robot r, the method is *worse than vanilla beyond noise* when the one-sided 95 %
-Student lower bound of the mean :math:`d` is above 0. ``worse`` in the table marks it.
+Student lower bound of the mean :math:`d` is above 0 (:mod:`socialfg.evaluation.paired`). ``worse``
+in the table marks it.
 
     python experiments/table_transfer.py [--robots 6] [--max-frames 20] [--hypotheses 5] [--methods vanilla,ties,fg]
 """
@@ -30,11 +31,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import t as student_t
 
 from socialfg.config import load_config
 from socialfg.data import load_scene
 from socialfg.evaluation.io import write_json
+from socialfg.evaluation.paired import paired_verdict
 from socialfg.evaluation.runner import evaluate
 from socialfg.learning import learn_pooled_model, with_scene_walkable
 from socialfg.types import SocialModel
@@ -44,7 +45,6 @@ from datasets import DATASETS, REPO, add_parallel_args, backend_of  # noqa: E402
 
 HERMES = [n for n in DATASETS if n.startswith("HERMES")]
 ETH_UCY = [n for n in DATASETS if n.startswith(("ETH", "UCY"))]
-CONFIDENCE = 0.95
 
 
 def sources_for(target: str) -> dict[str, list[str]]:
@@ -56,18 +56,14 @@ def sources_for(target: str) -> dict[str, list[str]]:
 
 def worse_than_vanilla(summary: dict, method: str) -> tuple[float, bool]:
     """(ratio of mean MSEs, whether the per-robot paired difference is > 0 with 95 % confidence)."""
-    d, v = [], []
+    own, van = [], []
     for r in summary["per_robot"]:
         m = r["methods"]
         if method in m and "vanilla" in m:
-            d.append(m[method]["mse"] - m["vanilla"]["mse"])
-            v.append(m["vanilla"]["mse"])
+            own.append(m[method]["mse"])
+            van.append(m["vanilla"]["mse"])
     ratio = summary["methods"][method]["mse"] / summary["methods"]["vanilla"]["mse"]
-    if len(d) < 2:
-        return ratio, False
-    d = np.asarray(d)
-    lower = d.mean() - student_t.ppf(CONFIDENCE, len(d) - 1) * d.std(ddof=1) / np.sqrt(len(d))
-    return ratio, bool(lower > 0)
+    return ratio, paired_verdict(own, van) == "worse"
 
 
 def main(argv: list[str] | None = None) -> int:
