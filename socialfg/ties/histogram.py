@@ -13,13 +13,13 @@ from numpy.typing import NDArray
 from scipy.ndimage import gaussian_filter
 
 from socialfg.config import TiesConfig
-from socialfg.errors import InputError, ShapeError
+from socialfg.errors import ShapeError
 from socialfg.ties.classify import dataset_ties
+from socialfg.ties.lookup import mean_one_density
 from socialfg.types import TieModel, Trajectories
 
 logger = logging.getLogger(__name__)
 
-KINDS = ("strong", "absent")
 
 
 def polar_edges(*, cfg: TiesConfig) -> tuple[NDArray, NDArray]:
@@ -115,23 +115,5 @@ def learn_tie_model(traj: Trajectories, *, cfg: TiesConfig, frame_stride: int = 
     return model
 
 
-def mean_one(model: TieModel, kind: str) -> NDArray:
-    r"""A tie histogram divided by its area-weighted mean over the disk: 1 = no information.
-
-    ``density * pi r_max^2`` for a normalised histogram. This is the form the imputation stage
-    multiplies (paper Eq. product_p(ties)): outside the disk it uses the padding ``p = 1``
-    (``model.padding``), and a mean-1 map inside makes the padding mean "as likely as anywhere".
-
-    Args:
-        model: the tie model.
-        kind: ``"strong"`` or ``"absent"``.
-    Returns:
-        (Br, Bt) float64, dimensionless; ``sum(out * bin_areas) / sum(bin_areas) == 1``.
-    Raises:
-        InputError: ``kind`` is not one of the two.
-    """
-    if kind not in KINDS:
-        raise InputError(f"mean_one: kind must be one of {KINDS}, found {kind!r}")
-    density = getattr(model, kind)
-    areas = model.bin_areas()
-    return density / (np.sum(density * areas) / np.sum(areas))
+# The mean-one map (1 = no information) has one implementation, next to the rasters made from it.
+mean_one = mean_one_density
