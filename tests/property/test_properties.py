@@ -63,8 +63,7 @@ Properties, and why each should hold:
      values equal up to rounding, and the translation changes the rounding;
    * under a permutation, the hypotheses from the same seed are the same (a tied territory vote
      goes to the nearest detection's community, not to the lowest label: this was the first
-     invariance found failing here).
-
+     invariance found failing here);
    * with people standing still: an agent that never moves has *no heading* (NaN; it was given
      heading 0 in the world frame, so tie classes and q turned with the world's axes, found here):
      a standing/walking pair fails rule 3 and two standing people pass it, and a still detection
