@@ -65,7 +65,7 @@ def verdict(per_robot: list[dict], dataset: str, method: str) -> str:
     ref = {(r["dataset"], r["robot"]): r["mse"] for r in mine if r["method"] == "vanilla"}
     pairs = [(r["mse"], ref[(r["dataset"], r["robot"])]) for r in mine
              if r["method"] == method and (r["dataset"], r["robot"]) in ref]
-    return paired_verdict(*zip(*pairs)) if len(pairs) >= 2 and method != "vanilla" else ""
+    return paired_verdict(*zip(*pairs)) if pairs and method != "vanilla" else ""  # < 2 robots: ""
 
 
 def markdown(rows: list[dict], per_robot: list[dict]) -> str:

@@ -112,8 +112,7 @@ class TieLookup:
         rasters = [self._log_raster(lin, r) for lin in directed + free]
         self._log = np.stack(rasters)  # (4, size, size), [strong, absent, strong free, absent free]
         self._log.setflags(write=False)
-        self._flat = self._log.reshape(4, -1)
-        self._flat_all = self._log.reshape(-1)
+        self._flat = self._log.reshape(-1)  # raster r's node k is at r * size**2 + k
         self._size = size
         self._box_cache: dict[tuple[float, float | None], NDArray] = {}
         self._disk_cache: dict[float, NDArray] = {}
@@ -140,8 +139,8 @@ class TieLookup:
         u = np.clip(local[..., 0] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
         v = np.clip(local[..., 1] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
         k = v.astype(np.int64) * self._size + u.astype(np.int64)
-        first = 0 if directed else 2
-        return np.stack([self._flat[first][k], self._flat[first + 1][k]])
+        k += (0 if directed else 2) * self._size**2
+        return np.stack([self._flat[k], self._flat[k + self._size**2]])
 
     def _offset_log(self, oy: NDArray, ox: NDArray, grid_cpm: float, heading: NDArray,
                     shift: NDArray) -> tuple[NDArray, NDArray]:
@@ -161,7 +160,8 @@ class TieLookup:
             two (M, n) float64 arrays, strong and absent.
         """
         free = np.isnan(heading)
-        if free.any():
+        any_free = bool(free.any())
+        if any_free:
             heading = np.where(free, 0.0, heading)
         c = np.cos(heading)[:, None]
         s = np.sin(heading)[:, None]
@@ -178,10 +178,9 @@ class TieLookup:
         k = uy.astype(np.int64)
         k *= self._size
         k += ux.astype(np.int64)
-        if free.any():  # rows of agents without a heading: the direction-free rasters (2 and 3)
+        if any_free:  # rows of agents without a heading: the direction-free rasters (2 and 3)
             k += np.where(free, 2 * self._size**2, 0)[:, None]
-            return np.take(self._flat_all, k), np.take(self._flat_all, k + self._size**2)
-        return np.take(self._flat[0], k), np.take(self._flat[1], k)
+        return np.take(self._flat, k), np.take(self._flat, k + self._size**2)
 
     # -- public lookups ----------------------------------------------------------------------
 
