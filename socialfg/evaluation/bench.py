@@ -132,13 +132,13 @@ def _frame_samples(traj, obstacles, robot_frames_of, *, model, cfg: Config, hypo
                 icfg = dataclasses.replace(cfg.imputation, hypotheses=h)
                 seed = int(rng.integers(2**31))  # the fast and the reference imputation draw the same crowds
                 (_, hyps), ms_imp = _time(impute, det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                                          cfg=icfg, walkable=wmask, rng=np.random.default_rng(seed))
+                                          robot_heading=obs.robot_heading, cfg=icfg, walkable=wmask, rng=np.random.default_rng(seed))
                 _, ms_kde = _time(lambda: [occupancy_kde(np.concatenate([det.pos, x.pos]), obs.blind.grid,
                                                          sigma_m=cfg.evaluation.kernel_sigma_m) for x in hyps])
                 ms_imp_ref = None
                 if reference:  # Alg. 1's numpy loop (the same draws: the same generator state)
                     ms_imp_ref = _time(impute, det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                                       cfg=dataclasses.replace(icfg, fast_kernel=False), walkable=wmask,
+                                       robot_heading=obs.robot_heading, cfg=dataclasses.replace(icfg, fast_kernel=False), walkable=wmask,
                                        rng=np.random.default_rng(seed))[1]
                 rec[("imputation", h)] = (ms_imp, ms_imp_ref)
                 rec[("evaluation_kde", h)] = (ms_kde, None)

@@ -273,7 +273,7 @@ def evaluate_robot(
             t2 = time.perf_counter()
             wmask = walkable_on_grid(model.walkable, grid) if model.walkable is not None else None
             occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                               cfg=cfg.imputation, walkable=wmask, rng=next(imp_rngs))
+                               robot_heading=obs.robot_heading, cfg=cfg.imputation, walkable=wmask, rng=next(imp_rngs))
             t3 = time.perf_counter()
             for acc, v in zip(reliab, reliability_counts(occ.q, label, mask=xmask, bins=RELIABILITY_BINS)):
                 acc += v

@@ -18,13 +18,14 @@ from socialfg._jit import HAVE_NUMBA, njit  # noqa: F401  (HAVE_NUMBA re-exporte
 
 
 @njit(cache=True, nogil=True)
-def sample_hypothesis(u, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q0, b_half, a_half,
+def sample_hypothesis(u, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q0, b_half, a_half,
                       kmax, box_row, absent_boxes, diff_boxes, exclusion, claim, claim_mode, m, bw, width,
-                      r_s2, eps_s, max_virtual, tie_evidence):  # pragma: no cover - compiled
+                      r_s2, eps_s, max_virtual, tie_evidence, tie_q):  # pragma: no cover - compiled
     """One hypothesis of Alg. 1 on the active cells (arrays as prepared by ``impute``).
 
     Args:
         u: (max_virtual,) the hypothesis' uniform draws, in order.
+        order, rank: the draw order of the active cells (``sampling.draw_order``) and its inverse.
         claim_mode: 0 no claim, 1 subtract (``claim`` is a kernel), 2 multiply (an overlap).
     Returns:
         (chosen active-cell indices (v,), their communities (v,), the hypothesis' error).
@@ -51,22 +52,30 @@ def sample_hypothesis(u, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, b
             break
         acc = 0.0
         for i in range(n_a):
-            acc += qn[i]
+            acc += qn[order[i]]
             cs[i] = acc
         target = u[v] * cs[n_a - 1]
         j = np.searchsorted(cs, target, side="right")
         if j > n_a - 1:
             j = n_a - 1
-        # the local maximum of q within r_s (rows sorted: only rows within r_s can be near)
+        j = order[j]
+        # the local maximum of q within r_s (rows sorted: only rows within r_s can be near);
+        # a tie within tie_q goes to the lowest rank, as in sampling.local_maximum
         rs = int(math.floor(math.sqrt(r_s2)))
         lo = np.searchsorted(ay, ay[j] - rs)
         hi = np.searchsorted(ay, ay[j] + rs, side="right")
-        best, best_q = -1, -np.inf
+        best_q = -np.inf
         for i in range(lo, hi):
             dy = ay[i] - ay[j]
             dx = ax[i] - ax[j]
             if dy * dy + dx * dx <= r_s2 and q[i] > best_q:
-                best, best_q = i, q[i]
+                best_q = q[i]
+        best = -1
+        for i in range(lo, hi):
+            dy = ay[i] - ay[j]
+            dx = ax[i] - ax[j]
+            if dy * dy + dx * dx <= r_s2 and q[i] >= best_q - tie_q and (best < 0 or rank[i] < rank[best]):
+                best = i
         j = best
         iy, ix = ay[j], ax[j]
         qj = q[j]

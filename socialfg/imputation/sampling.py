@@ -90,15 +90,17 @@ class _UpdateTables:
 
 def impute(detections: Detections, communities: Communities, blind: BlindSpotGrid, lookup: TieLookup,
            calibration: Calibration, *, robot_pos: NDArray, cfg: ImputationConfig,
-           walkable: NDArray | None = None, rng: np.random.Generator, gate: bool | None = None
-           ) -> tuple[OccupancyGrid, list[Hypothesis]]:
+           walkable: NDArray | None = None, rng: np.random.Generator, gate: bool | None = None,
+           robot_heading: float = 0.0) -> tuple[OccupancyGrid, list[Hypothesis]]:
     r"""Occlusion-aware crowd imputation, paper Alg. 1: q once, then H sampled crowds.
 
     Choices where the paper is silent:
 
     * draws are restricted to cells within ``cfg.r_nav_m`` of the robot, with probability
-      proportional to q (cumulative sum over that disk); the local-maximum search (radius
-      ``cfg.r_s_m``) may leave the disk;
+      proportional to q (cumulative sum over that disk, in the robot-frame order of
+      :func:`draw_order`, so that a seed draws the same cells whichever way the scene is turned);
+      the local-maximum search (radius ``cfg.r_s_m``) may leave the disk, and a tie in q within
+      1e-12 goes to the cell first in that order;
     * at most ``cfg.max_virtual`` virtual agents per hypothesis;
     * within a hypothesis q is only kept up to date within ``r_nav + r_s`` of the robot (the
       only cells the loop reads);
@@ -118,6 +120,8 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
         lookup: tie rasters (:class:`socialfg.ties.lookup.TieLookup`).
         calibration: logistic ``a, b`` of :func:`socialfg.imputation.occupancy.occupancy_map`.
         robot_pos: (2,) float64, metres, world frame.
+        robot_heading: radians, world frame: the bearing origin of the draw order (the robot's
+            heading; with the default 0 the draws follow the world's axes, equal in distribution).
         cfg: ``eps_s``, ``r_s_m``, ``r_nav_m``, ``hypotheses``, ``max_virtual``,
             ``sensor_sigma_m``, ``min_separation_m``, ``use_walkable``.
         walkable: (H, W) bool or None.
@@ -178,6 +182,9 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     hyps: list[Hypothesis] = []
     fast = cfg.fast_kernel and HAVE_NUMBA and len(act) > 0
     centres = grid.origin + (np.column_stack([ax, ay]) + 0.5) / cpm
+    order = draw_order(centres, c, robot_heading, cell_m=1.0 / cpm)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
     kmax = cell_community(phi_act, centres, detections.pos, communities.labels)  # Alg. 1, line 23, per cell
     if fast:  # the compiled loop (socialfg.imputation.kernel): same arithmetic, same draws
         needed = np.unique(kmax)
@@ -192,13 +199,13 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     for hi, g in enumerate(rng.spawn(cfg.hypotheses)):  # Alg. 1, line 18
         if fast:
             js, ks, err = sample_hypothesis(
-                g.random(cfg.max_virtual), in_nav, ay, ax, ayx, L0, top64, phi_half, phi_sum_half, base0, q_act0,
-                b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim, claim_mode,
-                tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence)
+                g.random(cfg.max_virtual), order, rank, in_nav, ay, ax, ayx, L0, top64, phi_half, phi_sum_half,
+                base0, q_act0, b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim, claim_mode,
+                tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q)
             chosen = list(zip(ay[js].tolist(), ax[js].tolist(), ks.tolist()))
         else:
-            chosen, err = _sample_numpy(g, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0, b_half,
-                                        a_half, kmax, tables, r_s2, cfg)
+            chosen, err = _sample_numpy(g, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0,
+                                        q_act0, b_half, a_half, kmax, tables, r_s2, cfg)
         v = len(chosen)
         idx = np.array(chosen, dtype=np.int64).reshape(v, 3)
         pos = grid.origin + (idx[:, [1, 0]] + 0.5) / grid.cells_per_m
@@ -207,6 +214,39 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
             cov=np.broadcast_to(var * np.eye(2), (v, 2, 2)).copy(), error=float(err)))
         logger.debug("hypothesis %d: %d virtual agents, error %.3f", hi, v, err)
     return q0, hyps  # Alg. 1, line 27
+
+
+TIE_Q = 1e-12  # q values this close are a tie for the local maximum (both frames' rounding agree)
+
+
+def draw_order(centres: NDArray, robot_pos: NDArray, robot_heading: float, *, cell_m: float) -> NDArray:
+    """(N,) int64: the order in which Alg. 1 line 21 accumulates q over the cells, fixed in the robot frame.
+
+    Choice (the paper is silent; any order gives the same distribution): by distance from the
+    robot, then by bearing counter-clockwise from its heading. Keys are quantised (1e-6 of a cell
+    squared, 1e-6 rad) so that the rounding of two frames of one scene cannot swap two cells; the
+    bearing key wraps, so a cell dead ahead is first whether its bearing rounds to 0 or to 2 pi.
+    Under a rotation of the whole scene by a quarter turn (the grid maps onto itself) or any
+    translation, the same cells come in the same order, hence the same seed draws the same cells.
+
+    Args:
+        centres: (N, 2) metres, the cells' centres; robot_pos: (2,); robot_heading: radians;
+        cell_m: the cell size (the unit of the distance key).
+    """
+    d = np.asarray(centres, dtype=np.float64) - np.asarray(robot_pos, dtype=np.float64).reshape(1, 2)
+    dist_key = np.rint(((d[:, 0] ** 2 + d[:, 1] ** 2) / cell_m**2) * 1e6).astype(np.int64)
+    full_turn = int(round(2 * math.pi * 1e6))
+    bearing = np.arctan2(d[:, 1], d[:, 0]) - robot_heading
+    bearing_key = np.rint(np.mod(bearing, 2 * math.pi) * 1e6).astype(np.int64) % full_turn
+    return np.lexsort((bearing_key, dist_key)).astype(np.int64)
+
+
+def local_maximum(q: NDArray, near: NDArray, rank: NDArray) -> int:
+    """Alg. 1 line 21's move to the local maximum: the cell of ``near`` with the largest q, a tie
+    (within ``TIE_Q``) going to the lowest ``rank`` (the draw order), not to the grid's row order."""
+    qn = q[near]
+    cand = near[qn >= qn.max() - TIE_Q]
+    return int(cand[np.argmin(rank[cand])])
 
 
 def cell_community(phi: NDArray, centres: NDArray, pos: NDArray, labels: NDArray) -> NDArray:
@@ -241,7 +281,7 @@ def cell_community(phi: NDArray, centres: NDArray, pos: NDArray, labels: NDArray
     return kmax
 
 
-def _sample_numpy(g: np.random.Generator, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0,
+def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0,
                   b_half, a_half, kmax, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
     """One hypothesis of Alg. 1 (lines 19-24) in numpy on the active cells: the reference loop that
     :func:`socialfg.imputation.kernel.sample_hypothesis` is held to. Returns (chosen (iy, ix, k),
@@ -258,11 +298,10 @@ def _sample_numpy(g: np.random.Generator, in_nav, ay, ax, ayx, L0, top, phi_half
         if not qn.max() > cfg.eps_s:  # Alg. 1, line 20
             break
         # Alg. 1, line 21: draw x ~ q on the r_nav disk, then the local maximum of q within r_s.
-        cs = np.cumsum(qn)
-        j = min(int(np.searchsorted(cs, g.random() * cs[-1], side="right")), len(q_act0) - 1)
+        cs = np.cumsum(qn[order])
+        j = int(order[min(int(np.searchsorted(cs, g.random() * cs[-1], side="right")), len(q_act0) - 1)])
         d2 = (ay - ay[j]) ** 2 + (ax - ax[j]) ** 2
-        near = np.flatnonzero(d2 <= r_s2)
-        j = int(near[np.argmax(q[near])])
+        j = local_maximum(q, np.flatnonzero(d2 <= r_s2), rank)
         iy, ix = int(ay[j]), int(ax[j])
         err -= math.log(max(q[j], 1e-300))
         # Alg. 1, lines 22-23: add x_s to Z^{+(h)}, community argmax_k phi_k(x_s).

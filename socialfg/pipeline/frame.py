@@ -39,7 +39,7 @@ def impute_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, *, 
     comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
     wmask = walkable if walkable is not None else walkable_mask(model, obs)
     occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                       cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
+                       robot_heading=obs.robot_heading, cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
     return comm, occ, hyps
 
 

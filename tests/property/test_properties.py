@@ -56,11 +56,12 @@ Properties, and why each should hold:
    * q is bitwise invariant under lattice translations, invariant to 1e-9 under any translation,
      under quarter turns (when every detection has a heading: see below) and under permutations
      (sums change order, so equality is up to rounding);
-   * the hypotheses drawn with the same seed are the same set, translated, under lattice
-     translations (the active cells keep their order and q is bitwise equal). Off the lattice
-     they need not be (about 1 scene in 300): where q is flat or symmetric (no detection near:
-     q then depends on the distance to the robot only) the local-maximum search picks among
-     values equal up to rounding, and the translation changes the rounding;
+   * the hypotheses drawn with the same seed are the same crowds, moved with the scene, under any
+     translation and under quarter turns (to 1e-9): the draw accumulates q in an order fixed in
+     the robot frame (distance, then bearing from the heading: ``sampling.draw_order``) and a
+     tie in the local-maximum search (q within 1e-12) goes to the cell first in that order. It
+     was the grid's row order: a quarter turn then drew other cells in 115 of 150 scenes, and an
+     off-lattice translation about 1 in 300 (the tie went to rounding);
    * under a permutation, the hypotheses from the same seed are the same (a tied territory vote
      goes to the nearest detection's community, not to the lowest label: this was the first
      invariance found failing here);
@@ -68,12 +69,6 @@ Properties, and why each should hold:
      heading 0 in the world frame, so tie classes and q turned with the world's axes, found here):
      a standing/walking pair fails rule 3 and two standing people pass it, and a still detection
      in a still community reads the direction-free tie maps (deterministic cases below).
-
-   Invariances that do not hold (``xfail(strict=True)`` below):
-
-   * quarter turns, hypotheses: the draw inverts the cumulative sum of q over the active cells in
-     row-major order, which a rotation reorders, so the same seed draws other cells (the
-     hypotheses are equal in distribution only). Not a bug; documented.
 """
 from __future__ import annotations
 
@@ -243,8 +238,8 @@ def run_impute(world: World, strong, blind, lookup, cal, *, seed: int, walkable=
     det = detections(world.pos[perm], world.vel[perm])
     s = np.asarray(strong)[np.ix_(perm, perm)]
     comm = build_communities(det.pos, det.vel, s, blind.grid, cfg=CFG.communities)
-    occ, hyps = impute(det, comm, blind, lookup, cal, robot_pos=world.robot, cfg=icfg or CFG.imputation,
-                       walkable=walkable, rng=np.random.default_rng(seed), gate=False)
+    occ, hyps = impute(det, comm, blind, lookup, cal, robot_pos=world.robot, robot_heading=world.heading,
+                       cfg=icfg or CFG.imputation, walkable=walkable, rng=np.random.default_rng(seed), gate=False)
     return comm, occ, hyps
 
 
@@ -426,8 +421,8 @@ def test_tie_classes_and_communities_invariant_under_any_translation_and_listing
        shift=st.tuples(*[st.floats(-50, 50)] * 2), perm_seed=st.integers(0, 2**32 - 1))
 def test_tie_classes_and_communities_invariant_under_any_rigid_motion_when_everyone_walks(world, angle, shift,
                                                                                          perm_seed):
-    """Everyone walks (>= 0.15 m/s): every heading turns with the scene (with still people it need
-    not: see the xfail test below)."""
+    """Everyone walks (>= 0.15 m/s): every heading turns with the scene (still people have none:
+    see the deterministic cases below)."""
     perm = np.random.default_rng(perm_seed).permutation(len(world.pos))
     check_ties_and_communities_follow(world, rigidly_moved(world, angle, shift, perm), perm, angle)
 
@@ -466,7 +461,7 @@ def test_territories_bitwise_equivariant_under_lattice_translation_quarter_turns
        lattice_shift=st.tuples(*[st.integers(-2**14, 2**14)] * 2), sub_lattice=st.floats(0.0, 1.0))
 def test_q_and_hypotheses_under_translation(social, world, seed, cal, lattice_shift, sub_lattice):
     """Lattice translations: q bitwise equal and the same hypotheses (translated) from the same seed.
-    Any translation (off the lattice by a fraction of its step): q equal to 1e-9."""
+    Any translation (off the lattice by a fraction of its step): q and the hypotheses equal to 1e-9."""
     model, lookup = social
     cal = calibration(cal, model)
     obs = perceive(world)
@@ -486,27 +481,46 @@ def test_q_and_hypotheses_under_translation(social, world, seed, cal, lattice_sh
         assert b.error == a.error
     t2 = t + sub_lattice * LATTICE_M * np.array([1.0, -math.pi / 4])
     moved2 = transformed(world, shift=t2)
-    _, o2, _ = run_impute(moved2, obs.strong, turned_blind(obs.blind, moved2.robot, 0), lookup, cal, seed=seed,
-                          walkable=walk)
+    _, o2, h2 = run_impute(moved2, obs.strong, turned_blind(obs.blind, moved2.robot, 0), lookup, cal, seed=seed,
+                           walkable=walk)
     np.testing.assert_allclose(o2.q, o0.q, rtol=0, atol=1e-9)
+    assert_turned_hypotheses(h0, h2, 0, t2)
 
 
 @FAST
 @given(world=worlds(still=False), seed=st.integers(0, 2**32 - 1), cal=st.sampled_from(CALIBRATIONS),
        k=st.integers(1, 3), shift=st.tuples(*[st.integers(-2**14, 2**14)] * 2))
-def test_q_equivariant_under_quarter_turns_when_every_detection_moves(social, world, seed, cal, k, shift):
-    """Every detection walks (>= 0.15 m/s), so every tie map has a heading that turns with the scene."""
+def test_q_and_hypotheses_equivariant_under_quarter_turns_when_every_detection_moves(social, world, seed, cal, k,
+                                                                                     shift):
+    """Every detection walks (>= 0.15 m/s), so every tie map has a heading that turns with the scene:
+    q turns with it, and the same seed draws the same crowds, turned (the draw order is fixed in
+    the robot frame, :func:`socialfg.imputation.sampling.draw_order`; it was the grid's row order,
+    and 1 in 3 scenes drew other cells)."""
     model, lookup = social
     assert np.all(np.hypot(world.vel[:, 0], world.vel[:, 1]) >= STILL_SPEED_MPS)
     cal = calibration(cal, model)
     obs = perceive(world)
     walk = walkable_mask(world, obs.blind.grid, seed)
-    c0, o0, _ = run_impute(world, obs.strong, obs.blind, lookup, cal, seed=seed, walkable=walk)
-    moved = transformed(world, k=k, shift=np.asarray(shift) * LATTICE_M)
-    c1, o1, _ = run_impute(moved, obs.strong, turned_blind(obs.blind, moved.robot, k), lookup, cal, seed=seed,
-                           walkable=turned_grid(walk, k))
+    c0, o0, h0 = run_impute(world, obs.strong, obs.blind, lookup, cal, seed=seed, walkable=walk)
+    t = np.asarray(shift) * LATTICE_M
+    moved = transformed(world, k=k, shift=t)
+    c1, o1, h1 = run_impute(moved, obs.strong, turned_blind(obs.blind, moved.robot, k), lookup, cal, seed=seed,
+                            walkable=turned_grid(walk, k))
     np.testing.assert_array_equal(c1.territory, turned_grid(c0.territory, k))
     np.testing.assert_allclose(o1.q, turned_grid(o0.q, k), rtol=0, atol=1e-9)
+    assert_turned_hypotheses(h0, h1, k, t)
+
+
+def assert_turned_hypotheses(h0, h1, k: int, shift) -> None:
+    """The hypotheses ``h1`` are ``h0`` turned by k quarter turns about the origin, then shifted."""
+    rot = np.linalg.matrix_power(QUARTER, k % 4)
+    assert len(h1) == len(h0)
+    for a, b in zip(h0, h1):
+        assert len(b) == len(a)
+        np.testing.assert_allclose(b.pos, a.pos @ rot.T + shift, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.vel, a.vel @ rot.T, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(b.community, a.community)
+        assert b.error == pytest.approx(a.error, rel=1e-9, abs=1e-9)
 
 
 @FAST
@@ -536,7 +550,7 @@ def test_q_and_hypotheses_invariant_under_listing_order(social, world, seed, cal
             np.testing.assert_array_equal(b.community, [ren[int(k)] for k in a.community])
 
 
-# -- invariances that fail: minimal deterministic cases ------------------------------------------
+# -- invariances with people standing still, and the draw under a quarter turn: fixed cases ------
 
 
 def _open_field(robot) -> BlindSpotGrid:
@@ -602,19 +616,17 @@ def test_q_equivariant_under_a_quarter_turn_with_a_still_person(social, n_still)
         np.testing.assert_allclose(o1.q, turned_grid(o0.q, k), rtol=0, atol=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "impute draws by inverting the cumulative sum of q over the active cells in row-major order; "
-    "a quarter turn reorders the cells, so the same seed draws other cells (equal in distribution only)"))
-def test_hypotheses_equivariant_under_a_quarter_turn(social):
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_hypotheses_equivariant_under_a_quarter_turn(social, k):
+    """The same seed draws the same crowds, turned, with a still person in the scene (was: another
+    cell from the first draw on, for the draw followed the grid's row order)."""
     model, lookup = social
-    world = _people([[1.5, 0.5], [-2.0, 3.0]], [[1.0, 0.2], [0.3, -0.9]])
-    strong = np.zeros((2, 2), bool)
-    icfg = replace(CFG.imputation, hypotheses=1)
-    _, o0, (h0,) = run_impute(world, strong, _open_field(world.robot), lookup, model.calibration, seed=0,
-                              icfg=icfg)
-    moved = transformed(world, k=1)
-    _, o1, (h1,) = run_impute(moved, strong, _open_field(moved.robot), lookup, model.calibration, seed=0,
-                              icfg=icfg)
-    np.testing.assert_allclose(o1.q, turned_grid(o0.q, 1), rtol=0, atol=1e-9)  # holds
-    assert len(h1) == len(h0)
-    np.testing.assert_array_equal(h1.pos[0], QUARTER @ h0.pos[0])  # fails: another cell is drawn
+    world = _people([[1.53, 0.47], [-2.03, 2.47], [0.53, -2.03]], [[0.0, 0.0], [0.3, -0.9], [1.0, 0.2]])
+    strong = np.zeros((3, 3), bool)
+    icfg = replace(CFG.imputation, hypotheses=3)
+    _, o0, h0 = run_impute(world, strong, _open_field(world.robot), lookup, model.calibration, seed=0, icfg=icfg)
+    moved = transformed(world, k=k)
+    _, o1, h1 = run_impute(moved, strong, _open_field(moved.robot), lookup, model.calibration, seed=0, icfg=icfg)
+    np.testing.assert_allclose(o1.q, turned_grid(o0.q, k), rtol=0, atol=1e-9)
+    assert sum(len(h) for h in h0) > 3  # the scene does impute people
+    assert_turned_hypotheses(h0, h1, k, np.zeros(2))
