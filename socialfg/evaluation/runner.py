@@ -39,13 +39,13 @@ from socialfg.evaluation.metrics import (
     reliability_counts,
 )
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
-from socialfg.imputation import impute, walkable_on_grid
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
 from socialfg.learning import learn_model
-from socialfg.pipeline import RobotPipeline, fg_frame, tie_lookup
+from socialfg.pipeline import RobotPipeline, fg_frame, impute_frame, tie_lookup
+from socialfg.pipeline.frame import walkable_mask
 from socialfg.sensing import occlusion_classes
 from socialfg.simulation import FrameObservation, eval_frames, history_len, robot_frames, sample_period_s
-from socialfg.ties import build_communities, learn_tie_model
+from socialfg.ties import learn_tie_model
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import (
     Calibration,
@@ -260,7 +260,7 @@ def evaluate_robot(
                              n_virtual=0, n_matched=m, n_hidden=nh, n_virtual_nav=nv))
         if "pcf" in methods:
             tp = time.perf_counter()
-            wmask = walkable_on_grid(model.walkable, grid) if model.walkable is not None else None
+            wmask = walkable_mask(model, obs)
             hyps_p = pcf_impute(det, obs.blind, pcf_model, robot_pos=obs.robot_pos, cfg=cfg.pcf,
                                 r_nav_m=cfg.imputation.r_nav_m, hypotheses=cfg.imputation.hypotheses,
                                 rng=next(pcf_rngs), walkable=wmask, min_separation_m=cfg.imputation.min_separation_m,
@@ -268,20 +268,12 @@ def evaluate_robot(
             times["pcf"] = 1e3 * (time.perf_counter() - tp)
             rows.extend(_hypothesis_rows("pcf", base, det.pos, hyps_p, pi, unseen, obs, hidden, xent, cfg=cfg))
         if "ties" in methods or "fg" in methods or offline:
-            t1 = time.perf_counter()
-            comm = build_communities(det.pos, det.vel, obs.strong, grid, cfg=cfg.communities)
-            t2 = time.perf_counter()
-            wmask = walkable_on_grid(model.walkable, grid) if model.walkable is not None else None
-            occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
-                               robot_heading=obs.robot_heading, cfg=cfg.imputation, walkable=wmask, rng=next(imp_rngs))
-            t3 = time.perf_counter()
+            _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=next(imp_rngs), timing=times)
             for acc, v in zip(reliab, reliability_counts(occ.q, label, mask=xmask, bins=RELIABILITY_BINS)):
                 acc += v
             # what q is calibrated to estimate: the hidden people's own occupancy map (kernel target)
             pi_hidden = occupancy_kde(obs.gt_pos[hidden], grid, sigma_m=sigma)
             reliab[3] += reliability_counts(occ.q, pi_hidden, mask=xmask, bins=RELIABILITY_BINS)[1]
-            times["communities"] = 1e3 * (t2 - t1)
-            times["imputation"] = 1e3 * (t3 - t2)
             if "ties" in methods:
                 rows.extend(_hypothesis_rows("ties", base, det.pos, hyps, pi, unseen, obs, hidden, xent, cfg=cfg))
             if "fg" in methods:

@@ -25,21 +25,28 @@ def tie_lookup(ties, cfg: Config) -> TieLookup:
 
 
 def impute_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, *, cfg: Config,
-                 rng: np.random.Generator, gate: bool | None = None, walkable=None):
+                 rng: np.random.Generator, gate: bool | None = None, walkable=None,
+                 timing: dict[str, float] | None = None):
     """Alg. 1 lines 2-4 and the sampling at one frame: communities, territories, q and H hypotheses.
 
     The imputation gate (``cfg.imputation.gate``, or ``gate`` if given) closed at this frame gives
     H empty hypotheses (the detections alone). ``walkable``: the model's walkable prior already
-    read on ``obs.blind.grid`` (:func:`walkable_mask`; None: read here).
+    read on ``obs.blind.grid`` (:func:`walkable_mask`; None: read here). ``timing``, if given,
+    receives the ms of ``communities`` and of ``imputation`` (the walkable read included).
 
     Returns:
         (communities, occupancy q before any virtual agent, hypotheses).
     """
     det = obs.detections
+    t0 = time.perf_counter()
     comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+    t1 = time.perf_counter()
     wmask = walkable if walkable is not None else walkable_mask(model, obs)
     occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
                        robot_heading=obs.robot_heading, cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
+    if timing is not None:
+        timing["communities"] = 1e3 * (t1 - t0)
+        timing["imputation"] = 1e3 * (time.perf_counter() - t1)
     return comm, occ, hyps
 
 
