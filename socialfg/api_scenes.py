@@ -31,14 +31,33 @@ def learn_on_training_split(scene: Scene, *, cfg: Config, progress: Progress = _
                        validation=validation_part(scene.trajectories, cfg.data))
 
 
+def with_own_walkable(model: SocialModel | None, scene: Scene, *, cfg: Config) -> SocialModel | None:
+    """A given model (``--ties``) that carries no walkable prior, with ``scene``'s own, learned from
+    its training part (:func:`socialfg.learning.with_scene_walkable`), as the transfer table
+    evaluates a pooled model and ``smooth`` gives one its recording's tracks.
+
+    Choice: without it a pooled model (the shipped default among them) treats every unseen cell
+    of the window as walkable, walls and the space behind them included, and Algorithm 1 fills
+    each hypothesis up to ``max_virtual``: measured on 5 validation robots of uo-300 (12 frames,
+    H = 5), `ties` 2.44 x vanilla with 40 virtual agents per hypothesis. None stays None (the run
+    learns its own model, walkable prior included)."""
+    if model is None or model.walkable is not None:
+        return model
+    from socialfg.learning import with_scene_walkable
+
+    return with_scene_walkable(model, scene, cfg=cfg)
+
+
 #: Files of ``evaluate`` that a rerun replaces; any that this run does not write is removed.
 EVALUATE_OUTPUTS = ("report.png", "mse_per_robot.png", "tracks.parquet", "tracks_*.parquet", "tracks/robot_*.txt",
                     "model.npz")
 
 
-def model_source(path: str | Path | None, model: SocialModel | None) -> dict[str, Any]:
+def model_source(path: str | Path | None, model: SocialModel | None,
+                 used: SocialModel | None = None) -> dict[str, Any]:
     """What ``config.json`` records of a ``--ties`` model: its path, file hash, the model's tie
-    bins and calibration, and its own provenance; ``{"learned": ...}`` when the run learns one."""
+    bins and calibration, its own provenance and where the walkable prior came from (``used``: the
+    model as run, see :func:`with_own_walkable`); ``{"learned": ...}`` when the run learns one."""
     if path is None:
         return {"learned": "the training split of the data (model.npz)"}
     from socialfg.evaluation.cache import file_digest
@@ -51,6 +70,9 @@ def model_source(path: str | Path | None, model: SocialModel | None) -> dict[str
                    calibration={"a": c.a, "b": c.b, "gate_min_density": c.gate_min_density,
                                 "context": list(c.context)},
                    provenance=model.provenance)
+        run = used if used is not None else model
+        out["walkable"] = ("the model's" if model.walkable is not None else
+                           "the data's training part (the model has none)" if run.walkable is not None else None)
     return out
 
 
@@ -77,6 +99,8 @@ def evaluate_dataset(scene: Scene, *, cfg: Config, out: str | Path, methods: tup
     from socialfg.io.outdir import OutputLock, prepare_out, remove_stale
 
     out = prepare_out(out)
+    given = model
+    model = with_own_walkable(model, scene, cfg=cfg)
     with OutputLock(out):
         t0 = time.time()
         res = evaluate(scene, cfg=cfg, methods=methods, n_robots=n_robots, robot_ids=robot_ids, model=model,
@@ -85,7 +109,7 @@ def evaluate_dataset(scene: Scene, *, cfg: Config, out: str | Path, methods: tup
         cfg = res.config
         written = [write_json(out / "config.json", {"seed": cfg.seed, "config": to_dict(cfg),
                                                     "methods": list(cfg.evaluation.methods),
-                                                    "model": model_source(ties_path, model)}),
+                                                    "model": model_source(ties_path, given, model)}),
                    write_json(out / "summary.json", res.summary), write_rows_parquet(out / "frames.parquet", res.rows)]
         trackers = sorted({n for log in res.perception.values() for n in log.trackers()})
         for name in trackers:
@@ -178,7 +202,8 @@ def impute_at(scene: Scene, robot_id: int, *, frame: int | None, model: SocialMo
     if not np.any(traj.agent_id == robot_id):
         raise InputError(f"robot id {robot_id} is not in {scene.path}")
     test = evaluation_part(traj, cfg.data)
-    model = model if model is not None else learn_on_training_split(scene, cfg=cfg, progress=progress)
+    model = (with_own_walkable(model, scene, cfg=cfg) if model is not None
+             else learn_on_training_split(scene, cfg=cfg, progress=progress))
     _, r_sim, r_imp = run_rngs(cfg)
     frames = traj.frame[traj.agent_id == robot_id]
     if frame is None:

@@ -188,6 +188,37 @@ def test_config_json_records_the_ties_model(tmp_path, repo_root):
     rec = json.loads((out / "config.json").read_text())["model"]
     assert rec["path"] == str(model.resolve()) and len(rec["sha256_16"]) == 16
     assert rec["theta_bins"] > 0 and "calibration" in rec and "provenance" in rec
+    # the pooled default model carries no walkable prior: the run takes the data's own
+    assert rec["walkable"] == "the data's training part (the model has none)"
+
+
+def test_a_given_model_without_a_walkable_prior_gets_the_scenes_own(repo_root):
+    """``--ties`` with a pooled model: its walkable prior comes from the data's training part (without
+    one, Alg. 1 filled every hypothesis to max_virtual behind the corridor's walls); a model that
+    has one keeps it, and no model stays no model."""
+    from dataclasses import replace
+
+    from socialfg import api
+    from socialfg.api_scenes import with_own_walkable
+    from socialfg.config import load_config
+    from socialfg.data import load_scene, training_part
+
+    cfg = load_config(None)
+    scene = load_scene(repo_root / HERMES, cfg=cfg.data)
+    pooled = api.load_model()
+    assert pooled.walkable is None
+    own = with_own_walkable(pooled, scene, cfg=cfg)
+    assert own.walkable is not None and own.ties is pooled.ties and own.calibration == pooled.calibration
+    # walkable where the training part walked, not 3 m beyond the corridor's walls
+    train = training_part(scene.trajectories, cfg.data)
+    assert own.walkable.lookup(train.pos[::50]).all()
+    xs = np.linspace(train.pos[:, 0].min(), train.pos[:, 0].max(), 9)
+    for y in (train.pos[:, 1].min() - 3.0, train.pos[:, 1].max() + 3.0):
+        assert not own.walkable.lookup(np.column_stack([xs, np.full_like(xs, y)])).any()
+    assert with_own_walkable(own, scene, cfg=cfg) is own
+    assert with_own_walkable(None, scene, cfg=cfg) is None
+    off = replace(cfg, imputation=replace(cfg.imputation, use_walkable=False))
+    assert with_own_walkable(pooled, scene, cfg=off) is pooled
 
 
 def test_a_csv_with_a_byte_order_mark_and_crlf_loads(tmp_path):
