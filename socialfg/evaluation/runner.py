@@ -258,9 +258,9 @@ def evaluate_robot(
                              mse_unseen=occupancy_mse(pi, pi_det, mask=unseen),
                              xent=occupancy_cross_entropy(label, pi_det, mask=xmask),
                              n_virtual=0, n_matched=m, n_hidden=nh, n_virtual_nav=nv))
+        wmask = walkable_mask(model, obs)  # read once: pcf and Alg. 1 use the same prior
         if "pcf" in methods:
             tp = time.perf_counter()
-            wmask = walkable_mask(model, obs)
             hyps_p = pcf_impute(det, obs.blind, pcf_model, robot_pos=obs.robot_pos, cfg=cfg.pcf,
                                 r_nav_m=cfg.imputation.r_nav_m, hypotheses=cfg.imputation.hypotheses,
                                 rng=next(pcf_rngs), walkable=wmask, min_separation_m=cfg.imputation.min_separation_m,
@@ -268,7 +268,8 @@ def evaluate_robot(
             times["pcf"] = 1e3 * (time.perf_counter() - tp)
             rows.extend(_hypothesis_rows("pcf", base, det.pos, hyps_p, pi, unseen, obs, hidden, xent, cfg=cfg))
         if "ties" in methods or "fg" in methods or offline:
-            _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=next(imp_rngs), timing=times)
+            _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=next(imp_rngs), walkable=wmask,
+                                         timing=times)
             for acc, v in zip(reliab, reliability_counts(occ.q, label, mask=xmask, bins=RELIABILITY_BINS)):
                 acc += v
             # what q is calibrated to estimate: the hidden people's own occupancy map (kernel target)

@@ -200,8 +200,8 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
         if fast:
             js, ks, err = sample_hypothesis(
                 g.random(cfg.max_virtual), order, rank, in_nav, ay, ax, ayx, L0, top64, phi_half, phi_sum_half,
-                base0, q_act0, b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim, claim_mode,
-                tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q)
+                base0, q_act0, b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim,
+                claim_mode, tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q)
             chosen = list(zip(ay[js].tolist(), ax[js].tolist(), ks.tolist()))
         else:
             chosen, err = _sample_numpy(g, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0,
@@ -281,8 +281,8 @@ def cell_community(phi: NDArray, centres: NDArray, pos: NDArray, labels: NDArray
     return kmax
 
 
-def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q_act0,
-                  b_half, a_half, kmax, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
+def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0,
+                  q_act0, b_half, a_half, kmax, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
     """One hypothesis of Alg. 1 (lines 19-24) in numpy on the active cells: the reference loop that
     :func:`socialfg.imputation.kernel.sample_hypothesis` is held to. Returns (chosen (iy, ix, k),
     error)."""
