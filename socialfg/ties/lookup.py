@@ -51,6 +51,35 @@ def mean_one_density(model: TieModel, kind: str) -> NDArray:
 
 
 BOX_CACHE_SIZE = 64  # centred boxes kept (one per community heading in use)
+NODE_QUANTUM: Final = 2.0**-20  # raster cells: agent-frame coordinates are snapped to this before rounding
+_SNAP: Final = 1.5 * 2.0**52 * NODE_QUANTUM  # x + _SNAP - _SNAP rounds x to a multiple of NODE_QUANTUM
+
+
+def nearest_node(a: NDArray) -> NDArray:
+    """The nearest raster node of agent-frame coordinates ``a`` (raster cells from the agent), in place.
+
+    Choice (docs/choices.md, "Nearest raster node"): ``a`` is first snapped to a multiple of
+    :data:`NODE_QUANTUM` (2^-20 cells, far below any physical scale), then rounded half to even.
+    Both make the choice of node a property of the geometry, not of float rounding:
+
+    * a coordinate exactly half-way between two nodes (a detection standing still on a grid cell
+      edge is one for a whole row of cells: its offset to each cell centre is a half-integer number
+      of cells) rounds the same way as its mirror image, ``rint(-a) = -rint(a)``, so the
+      direction-free lookups turn with the scene under quarter turns (it was ``floor(a + 0.5)``:
+      ties up, so a quarter turn read the neighbouring node for that row, q off by up to 0.16);
+    * a coordinate a rounding error away from half-way (the same scene translated by a fraction
+      of a float's step, or turned: ``cos(h + pi/2)`` is not exactly ``-sin(h)``) is snapped back
+      onto it first, so it takes the same node.
+
+    Args:
+        a: float64 array, |a| < 2^31, overwritten.
+    Returns:
+        ``a``, holding integer-valued float64 node offsets.
+    """
+    a += _SNAP
+    a -= _SNAP
+    return np.rint(a, out=a)
+
 
 class TieLookup:
     r"""Cached agent-frame rasters of :math:`\log\big((p_\tau / \bar p_\tau) * \mathcal{N}(0, \sigma^2 I)\big)`.
@@ -75,8 +104,8 @@ class TieLookup:
 
     Choice: nodes with ``r > r_max`` are set to log 1 = 0 after filtering: the paper only uses
     agents within ``r_max`` of a query point, so an agent contributes no term beyond ``r_max``.
-    Lookups take the nearest raster node (the raster is finer than the grid and already smooth
-    after the sensor filter); grid lookups and the boxes of virtual agents use the same arithmetic
+    Lookups take the nearest raster node (the raster is already smooth after the sensor filter),
+    with a tie rule that does not depend on float rounding (:func:`nearest_node`); grid lookups and the boxes of virtual agents use the same arithmetic
     so incremental and full map updates agree.
 
     Args:
@@ -135,10 +164,11 @@ class TieLookup:
         return self._log[_kind_index(kind) + (0 if directed else 2)]
 
     def _local_log(self, local: NDArray, *, directed: bool = True) -> NDArray:
-        """Nearest-node log values of both kinds at agent-frame points (..., 2) -> (2, ...)."""
-        u = np.clip(local[..., 0] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
-        v = np.clip(local[..., 1] * self.cells_per_m + (self.n + 0.5), 0.0, self._size - 0.5)
-        k = v.astype(np.int64) * self._size + u.astype(np.int64)
+        """Nearest-node (:func:`nearest_node`) log values of both kinds at agent-frame points (..., 2) -> (2, ...)."""
+        last = self._size - 1
+        u = np.clip(nearest_node(local[..., 0] * self.cells_per_m) + self.n, 0, last).astype(np.int64)
+        v = np.clip(nearest_node(local[..., 1] * self.cells_per_m) + self.n, 0, last).astype(np.int64)
+        k = v * self._size + u
         k += (0 if directed else 2) * self._size**2
         return np.stack([self._flat[k], self._flat[k + self._size**2]])
 
@@ -147,7 +177,7 @@ class TieLookup:
         """Log values of both kinds at cells ``(oy, ox)`` from M agents (the hot path).
 
         Agent i sees cell offset ``d = (ox, oy) / grid_cpm + shift_i`` (world frame, metres) at
-        :math:`R_i^\top d`; the raster node is the nearest one. Offsets must stay inside the
+        :math:`R_i^\top d`; the raster node is the nearest one (:func:`nearest_node`). Offsets must stay inside the
         raster (checked by :meth:`disk_offsets`). An agent with no heading (NaN) reads the
         direction-free rasters, unrotated.
 
@@ -166,18 +196,21 @@ class TieLookup:
         c = np.cos(heading)[:, None]
         s = np.sin(heading)[:, None]
         sc = self.cells_per_m / grid_cpm
-        half = self.n + 0.5
-        bx = self.cells_per_m * (c[:, 0] * shift[:, 0] + s[:, 0] * shift[:, 1]) + half
-        by = self.cells_per_m * (-s[:, 0] * shift[:, 0] + c[:, 0] * shift[:, 1]) + half
+        bx = self.cells_per_m * (c[:, 0] * shift[:, 0] + s[:, 0] * shift[:, 1])
+        by = self.cells_per_m * (-s[:, 0] * shift[:, 0] + c[:, 0] * shift[:, 1])
         ux = (c * sc) * ox
         ux += (s * sc) * oy
         ux += bx[:, None]
         uy = (-s * sc) * ox
         uy += (c * sc) * oy
         uy += by[:, None]
+        nearest_node(ux)
+        nearest_node(uy)
+        uy += self.n
+        uy *= self._size
+        uy += ux
         k = uy.astype(np.int64)
-        k *= self._size
-        k += ux.astype(np.int64)
+        k += self.n
         if any_free:  # rows of agents without a heading: the direction-free rasters (2 and 3)
             k += np.where(free, 2 * self._size**2, 0)[:, None]
         return np.take(self._flat, k), np.take(self._flat, k + self._size**2)

@@ -70,9 +70,10 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
 
     Choice: the paper runs "a k-nearest neighbor classifier" and calls :math:`\phi_k(x)` a
     probability; we take the soft vote (fraction of the n neighbours), not the hard majority, so
-    it sums to 1 over k in every cell. Ties in distance are broken by ``np.argpartition`` (numpy
-    path) or towards the lower agent index (the compiled path, used when numba is present; the
-    two agree on recorded frames, tests/ties).
+    it sums to 1 over k in every cell. Agents tied at the n-th distance share the votes left
+    equally (:func:`_vote_fractions`; it went to the lower agent index, so the listing order
+    changed a cell now and then). The compiled path (used when numba is present) and the numpy
+    path, the reference, give bitwise the same territories.
 
     Args:
         pos: (M, 2) float64, metres, world frame.
@@ -114,29 +115,49 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
     cx = (xs * (u[:, 1] * sc)).astype(np.float32)
     n = min(cfg.knn_k, m)
     if compiled and HAVE_NUMBA and n < m:  # compiled kNN vote, the same float32 distances (issue 12)
-        counts = _knn_counts(ay, ax, cy, cx, lab, k, n)
-        return np.ascontiguousarray((counts / n).transpose(2, 0, 1))
+        return np.ascontiguousarray(_knn_counts(ay, ax, cy, cx, lab, k, n).transpose(2, 0, 1))
     along = ay[:, None, :] + ax
     across = cy[:, None, :] - cx
     np.square(along, out=along)
     np.square(across, out=across)
     along += across
     dist = along.reshape(h * w, m)
-    nearest = dist.argpartition(n - 1, axis=1)[:, :n] if n < m else np.broadcast_to(np.arange(m), (h * w, m))
-    votes = lab[nearest] + k * np.arange(h * w)[:, None]
-    counts = np.bincount(votes.ravel(), minlength=k * h * w).reshape(h * w, k)
-    return np.ascontiguousarray((counts / n).T.reshape(k, h, w))
+    if n < m:
+        nth = np.partition(dist, n - 1, axis=1)[:, n - 1:n]
+        below, tied = dist < nth, dist == nth
+    else:
+        below, tied = np.ones_like(dist, dtype=bool), np.zeros_like(dist, dtype=bool)
+    cell = k * np.arange(h * w)[:, None]
+    n_below = np.bincount((lab + cell)[below], minlength=k * h * w).reshape(h * w, k)
+    n_tied = np.bincount((lab + cell)[tied], minlength=k * h * w).reshape(h * w, k)
+    phi = _vote_fractions(n_below.astype(np.float64), n_tied.astype(np.float64), n)
+    return np.ascontiguousarray(phi.T.reshape(k, h, w))
+
+
+def _vote_fractions(n_below: NDArray, n_tied: NDArray, n: int) -> NDArray:
+    """phi_k = (agents of k below the n-th distance + those of k at it x the share each) / n, per
+    cell, rows of (cells, K) counts; the share is the votes left, ``n - below``, over the tied.
+
+    Choice: a tie at the n-th distance is shared, so the vote is a function of the distances and
+    labels alone (invariant to the listing order). :func:`_knn_counts` does the same float64
+    operations per cell (the counts are small integers, so their sums are exact in any order)."""
+    below = n_below.sum(axis=1, keepdims=True)
+    tied = n_tied.sum(axis=1, keepdims=True)
+    share = np.divide(n - below, tied, out=np.zeros_like(tied), where=tied > 0)
+    return (n_below + n_tied * share) / n
 
 
 @njit(cache=True, nogil=True)
 def _knn_counts(ay, ax, cy, cx, lab, k, n):  # pragma: no cover - compiled
-    """(H, W, K) votes of the ``n`` nearest agents per cell, float32 distances as the numpy path
-    (ties at the n-th distance go to the lower agent index)."""
+    """(H, W, K) territories from the ``n`` nearest agents per cell, the float32 distances of the
+    numpy path: a first pass finds the n-th distance, a second counts the agents below and at it
+    (then :func:`_vote_fractions`' arithmetic)."""
     h, m = ay.shape
     w = ax.shape[0]
     out = np.zeros((h, w, k))
     best_d = np.empty(n, np.float32)
-    best_i = np.empty(n, np.int64)
+    n_below = np.zeros((1, k))
+    n_tied = np.zeros((1, k))
     for i in range(h):
         for j in range(w):
             filled = 0
@@ -153,12 +174,27 @@ def _knn_counts(ay, ax, cy, cx, lab, k, n):  # pragma: no cover - compiled
                     continue
                 while pos > 0 and best_d[pos - 1] > d:
                     best_d[pos] = best_d[pos - 1]
-                    best_i[pos] = best_i[pos - 1]
                     pos -= 1
                 best_d[pos] = d
-                best_i[pos] = a
-            for q in range(n):
-                out[i, j, lab[best_i[q]]] += 1.0
+            nth = best_d[n - 1]
+            n_below[:] = 0.0
+            n_tied[:] = 0.0
+            for a in range(m):
+                al = ay[i, a] + ax[j, a]
+                ac = cy[i, a] - cx[j, a]
+                d = al * al + ac * ac
+                if d < nth:
+                    n_below[0, lab[a]] += 1.0
+                elif d == nth:
+                    n_tied[0, lab[a]] += 1.0
+            below = 0.0
+            tied = 0.0
+            for c in range(k):
+                below += n_below[0, c]
+                tied += n_tied[0, c]
+            share = (n - below) / tied if tied > 0 else 0.0
+            for c in range(k):
+                out[i, j, c] = (n_below[0, c] + n_tied[0, c] * share) / n
     return out
 
 

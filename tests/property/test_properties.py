@@ -52,10 +52,16 @@ Properties, and why each should hold:
      (the 720-ray fan maps onto itself under a quarter turn);
    * territories are bitwise equivariant under lattice translations, quarter turns and
      permutations (labels renamed): the Mahalanobis components are separable and transform by
-     sign flips and swaps, which float arithmetic does exactly;
+     sign flips and swaps, which float arithmetic does exactly, and agents tied at the k-th
+     distance share the last votes (they went to the agent listed first);
    * q is bitwise invariant under lattice translations, invariant to 1e-9 under any translation,
-     under quarter turns (when every detection has a heading: see below) and under permutations
-     (sums change order, so equality is up to rounding);
+     under quarter turns and under permutations (sums change order, so equality is up to
+     rounding). The tie maps are read at the nearest raster node, and a still detection on a cell
+     edge puts whole rows of lookups exactly half-way between two nodes (or, after an off-lattice
+     translation, a rounding error away from half-way): ``nearest_node`` snaps to 2^-20 cells and
+     rounds half to even, so the node is the mirror image's and does not depend on rounding (it was
+     ``floor(a + 0.5)``: q off by up to 0.16 on a few % of the cells, in about 1 random scene in 40
+     with people standing still, under quarter turns, and 1 in 200 under off-lattice shifts);
    * the hypotheses drawn with the same seed are the same crowds, moved with the scene, under any
      translation and under quarter turns (to 1e-9): the draw accumulates q in an order fixed in
      the robot frame (distance, then bearing from the heading: ``sampling.draw_order``) and a
@@ -82,7 +88,6 @@ from hypothesis import strategies as st
 
 from socialfg.config import Config
 from socialfg.imputation import build_state, impute
-from socialfg.imputation.occupancy import STILL_SPEED_MPS
 from socialfg.imputation.walkable import wall_cells
 from socialfg.pipeline.frame import impute_frame
 from socialfg.pipeline.robot import PerceivedFrame, history_len
@@ -490,16 +495,16 @@ def test_q_and_hypotheses_under_translation(social, world, seed, cal, lattice_sh
 
 
 @FAST
-@given(world=worlds(still=False), seed=st.integers(0, 2**32 - 1), cal=st.sampled_from(CALIBRATIONS),
+@given(world=worlds(), seed=st.integers(0, 2**32 - 1), cal=st.sampled_from(CALIBRATIONS),
        k=st.integers(1, 3), shift=st.tuples(*[st.integers(-2**14, 2**14)] * 2))
-def test_q_and_hypotheses_equivariant_under_quarter_turns_when_every_detection_moves(social, world, seed, cal, k,
-                                                                                     shift):
-    """Every detection walks (>= 0.15 m/s), so every tie map has a heading that turns with the scene:
-    q turns with it, and the same seed draws the same crowds, turned (the draw order is fixed in
+def test_q_and_hypotheses_equivariant_under_quarter_turns(social, world, seed, cal, k, shift):
+    """A walker's tie maps turn with its heading, a still detection's are direction-free: q turns
+    with the scene, and the same seed draws the same crowds, turned (the draw order is fixed in
     the robot frame, :func:`socialfg.imputation.sampling.draw_order`; it was the grid's row order,
-    and 1 in 3 scenes drew other cells)."""
+    and 1 in 3 scenes drew other cells). People standing still included: a still detection on a
+    cell edge broke q in about 1 scene in 40 until the raster lookup's rounding was made symmetric
+    (:func:`socialfg.ties.lookup.nearest_node`)."""
     model, lookup = social
-    assert np.all(np.hypot(world.vel[:, 0], world.vel[:, 1]) >= STILL_SPEED_MPS)
     cal = calibration(cal, model)
     obs = perceive(world)
     walk = walkable_mask(world, obs.blind.grid, seed)
@@ -601,13 +606,20 @@ def test_tie_class_of_two_standing_people_is_strong_whatever_the_turn():
         assert strong[0, 1] and strong[1, 0], k
 
 
+@pytest.mark.parametrize("on_edges", [False, True], ids=["off-cell-edges", "on-cell-edges"])
 @pytest.mark.parametrize("n_still", [1, 2], ids=["alone", "with-a-walker"])
-def test_q_equivariant_under_a_quarter_turn_with_a_still_person(social, n_still):
+def test_q_equivariant_under_a_quarter_turn_with_a_still_person(social, n_still, on_edges):
     """A still detection in a still community reads the direction-free tie maps (was: heading 0 in
-    the world frame, so up to 31 % of q's cells changed under a quarter turn)."""
+    the world frame, so up to 31 % of q's cells changed under a quarter turn).
+
+    On the grid's cell edges (multiples of 1/8 m from the robot, which stands on a cell corner),
+    a still detection's offset to every cell centre is a half-integer number of raster cells: a
+    whole row of lookups lies half-way between two raster nodes. They must round like their
+    mirror images (``tie_lookup.nearest_node``; the rounding went up, so a quarter turn read the
+    neighbouring node and q moved by up to 0.16 on a few % of the cells: the rare property-test
+    failure of docs/choices.md)."""
     model, lookup = social
-    # Off the grid's cell edges (1/8 m): a point on an edge falls in another cell once turned.
-    pos = [[1.53, 0.47], [-2.03, 2.47]][:n_still] + [[0.53, -2.03]]
+    pos = ([[1.5, 0.5], [-2.0, 2.5]] if on_edges else [[1.53, 0.47], [-2.03, 2.47]])[:n_still] + [[0.53, -2.03]]
     vel = [[0.0, 0.0], [0.02, -0.03]][:n_still] + [[0.8, 0.6]]
     world = _people(pos, vel)
     strong = np.zeros((len(pos), len(pos)), bool)
@@ -616,6 +628,23 @@ def test_q_equivariant_under_a_quarter_turn_with_a_still_person(social, n_still)
         moved = transformed(world, k=k)
         _, o1, _ = run_impute(moved, strong, _open_field(moved.robot), lookup, model.calibration, seed=0)
         np.testing.assert_allclose(o1.q, turned_grid(o0.q, k), rtol=0, atol=1e-9)
+
+
+def test_q_of_a_still_person_on_a_cell_edge_invariant_under_a_translation_off_every_lattice(social):
+    """The same still detection on a cell edge, the scene translated off the float lattice of its
+    coordinates (the grid moves with the robot, but the detection's offset to its cell centre now
+    carries a rounding error, of either sign: -5e-15 raster cells for the first shift, +4e-15 and
+    +5e-15 for the last two): q unchanged to 1e-9. The first shift moved q by up to 0.003 with
+    the old rounding (floor(a + 0.5)); in random scenes it was 1 in 200, by up to 0.06."""
+    model, lookup = social
+    world = _people([[1.5, 0.5], [-2.0, 2.5], [0.53, -2.03]], [[0.0, 0.0], [0.01, 0.0], [0.8, 0.6]])
+    strong = np.zeros((3, 3), bool)
+    _, o0, _ = run_impute(world, strong, _open_field(world.robot), lookup, model.calibration, seed=0)
+    for shift in ([-0.9200826123290924, 3.932431125845301], [0.0014185949640308025, 0.05405564355911224],
+                  [0.05383793365646926, -0.02258022575874175]):
+        moved = transformed(world, shift=shift)
+        _, o1, _ = run_impute(moved, strong, _open_field(moved.robot), lookup, model.calibration, seed=0)
+        np.testing.assert_allclose(o1.q, o0.q, rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("k", [1, 2, 3])

@@ -4,7 +4,7 @@ import pytest
 
 from socialfg.errors import InputError
 from socialfg.geometry import to_local
-from socialfg.ties.lookup import LOG_FLOOR, TieLookup, mean_one_density
+from socialfg.ties.lookup import LOG_FLOOR, TieLookup, mean_one_density, nearest_node
 from socialfg.types import GridSpec, TieModel
 
 R_EDGES = np.arange(0.0, 5.0001, 0.25)
@@ -139,3 +139,17 @@ def test_direction_free_lookups_agree_across_paths():
     np.testing.assert_array_equal(box[0, off[:, 0] + m, off[:, 1] + m], ls[0])
     np.testing.assert_array_equal(box[1, off[:, 0] + m, off[:, 1] + m], la[0])
     assert lk.centered_box(8, float("nan")) is box  # one cache entry for "no heading"
+
+
+def test_nearest_node_rounds_half_way_points_like_their_mirror_images_and_ignores_rounding_noise():
+    """Half-way points go to the even node, so a and -a take mirrored nodes; a point a rounding
+    error off half-way (either side) takes the same node as the half-way point itself; generic
+    points take the nearest node (the old floor(a + 0.5))."""
+    half = np.array([-2.5, -1.5, -0.5, 0.5, 1.5, 2.5, 30.5])
+    np.testing.assert_array_equal(nearest_node(half.copy()), [-2.0, -2.0, 0.0, 0.0, 2.0, 2.0, 30.0])
+    np.testing.assert_array_equal(nearest_node(-half), -nearest_node(half.copy()))
+    eps = np.array([5e-15, -5e-15, 1e-12, -1e-12])
+    for h in (1.5, -1.5, 30.5):
+        np.testing.assert_array_equal(nearest_node(h + eps), nearest_node(np.full(4, h)))
+    generic = np.random.default_rng(0).uniform(-40, 40, 1000)
+    np.testing.assert_array_equal(nearest_node(generic.copy()), np.floor(generic + 0.5))

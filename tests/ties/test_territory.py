@@ -138,5 +138,27 @@ def test_compiled_knn_vote_equals_numpy_on_recorded_frames():
     c = CommunityConfig(knn_k=2)
     a = territory(pos, vel, lab, 2, grid, cfg=c)
     b = territory(pos, vel, lab, 2, grid, cfg=c, compiled=False)
-    assert np.abs(a - b).max() <= 0.5  # ties at the boundary may pick either agent: at most one vote of two
+    np.testing.assert_array_equal(a, b)  # ties at the boundary shared the same way (was: up to one vote apart)
     np.testing.assert_allclose(a.sum(axis=0), 1.0)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "numpy"])
+def test_a_tie_at_the_kth_distance_is_shared_whatever_the_listing_order(compiled):
+    """Cell centre c = (3/32, 3/32) m: two agents of community 0 a quarter metre above and below it,
+    the 3rd nearest place (knn_k = 3) tied between an agent of community 1 one metre to its right and
+    one of community 2 one metre to its left (all still: Sigma = beta I, the float32 distances equal).
+    The tied agents share the last vote, phi = (2/3, 1/6, 1/6), in every one of the 24 listing
+    orders (it went to the agent listed first: 1/3 to community 1 or to 2)."""
+    from itertools import permutations
+
+    grid = GridSpec(np.zeros(2), 16.0, (4, 4))  # cell (1, 1) has centre c
+    c = np.array([1.5 / 16, 1.5 / 16])
+    pos = c + np.array([[0.0, 0.25], [0.0, -0.25], [1.0, 0.0], [-1.0, 0.0]])
+    lab = np.array([0, 0, 1, 2])
+    for perm in permutations(range(4)):
+        perm = list(perm)
+        phi = territory(pos[perm], np.zeros((4, 2)), lab[perm], 3, grid, cfg=CFG, compiled=compiled)
+        np.testing.assert_allclose(phi[:, 1, 1], [2 / 3, 1 / 6, 1 / 6], rtol=0, atol=1e-15)
+        if perm == [0, 1, 2, 3]:
+            first = phi
+        np.testing.assert_array_equal(phi, first)
