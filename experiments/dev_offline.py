@@ -35,7 +35,7 @@ import numpy as np
 from socialfg.config import load_config
 from socialfg.data import evaluation_part, load_scene, training_part
 from socialfg.evaluation.metrics import match_points
-from socialfg.evaluation.runner import eligible_robots
+from socialfg.data import eligible_agents as eligible_robots
 from socialfg.evaluation.simulation import robot_frames
 from socialfg.graph.build import TieSurfaces
 from socialfg.graph.tracker import GraphTracker

@@ -25,7 +25,6 @@ from numpy.typing import NDArray
 
 from socialfg.config import Config, to_dict
 from socialfg.data import eligible_agents, evaluation_part, training_part, validation_part
-from socialfg.data import eligible_agents as eligible_robots  # noqa: F401  (old name)
 from socialfg.errors import InputError
 from socialfg.evaluation.executor import Backend, run_tasks
 from socialfg.evaluation.kde import occupancy_kde
@@ -151,10 +150,11 @@ def _hypothesis_rows(method: str, base: dict[str, Any], agents: NDArray, hyps: l
 def _fg_rows(rows: list[dict[str, Any]], base: dict[str, Any], obs: FrameObservation, model: SocialModel,
              lookup: TieLookup, surfaces, pi: NDArray, unseen: NDArray, hidden: NDArray,
              xent: tuple[NDArray, NDArray], *, cfg: Config, rng: np.random.Generator,
-             tracker: str = "fg") -> dict[str, float]:
-    """Rows of method ``fg`` or ``fg_offline`` (``tracker``; :func:`fg_frame`); returns its timings.
-    Its tracks that Vanilla-MOT does not hold count as guesses of the hidden people."""
-    ref, _, times = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rng, tracker=tracker)
+             tracker: str = "fg", walkable=None) -> dict[str, float]:
+    """Rows of method ``fg`` or ``fg_offline`` (``tracker``; :func:`fg_frame`, ``walkable`` the
+    frame's walkable prior already read); returns its timings. Its tracks that Vanilla-MOT does
+    not hold count as guesses of the hidden people."""
+    ref, _, times = fg_frame(obs, model, lookup, surfaces, cfg=cfg, rng=rng, tracker=tracker, walkable=walkable)
     if tracker != "fg":
         times = {f"{k}_{tracker}": v for k, v in times.items()}
     kept = None
@@ -258,7 +258,7 @@ def evaluate_robot(
                              mse_unseen=occupancy_mse(pi, pi_det, mask=unseen),
                              xent=occupancy_cross_entropy(label, pi_det, mask=xmask),
                              n_virtual=0, n_matched=m, n_hidden=nh, n_virtual_nav=nv))
-        wmask = walkable_mask(model, obs)  # read once: pcf and Alg. 1 use the same prior
+        wmask = walkable_mask(model, obs)  # read once: pcf, Alg. 1 and fg use the same prior
         if "pcf" in methods:
             tp = time.perf_counter()
             hyps_p = pcf_impute(det, obs.blind, pcf_model, robot_pos=obs.robot_pos, cfg=cfg.pcf,
@@ -279,11 +279,11 @@ def evaluate_robot(
                 rows.extend(_hypothesis_rows("ties", base, det.pos, hyps, pi, unseen, obs, hidden, xent, cfg=cfg))
             if "fg" in methods:
                 times.update(_fg_rows(rows, base, obs, model, lookup, surfaces, pi, unseen, hidden, xent, cfg=cfg,
-                                      rng=next(fg_rngs)))
+                                      rng=next(fg_rngs), walkable=wmask))
             if offline:
                 times["smoother"] = smoother_ms
                 times.update(_fg_rows(rows, base, obs, model, lookup, surfaces, pi, unseen, hidden, xent, cfg=cfg,
-                                      rng=next(off_rngs), tracker="fg_offline"))
+                                      rng=next(off_rngs), tracker="fg_offline", walkable=wmask))
             n_hid = int((hidden & in_range).sum())
             if best is None or n_hid > best.n_hidden:
                 best = Example(robot_id, obs, occ, hyps, hidden, n_hid)

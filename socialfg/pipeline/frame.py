@@ -65,10 +65,11 @@ def with_belief(obs: PerceivedFrame, tracker: str) -> PerceivedFrame:
 
 
 def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surfaces, *, cfg: Config,
-             rng: np.random.Generator, covariances: bool = False, tracker: str = "fg"):
+             rng: np.random.Generator, covariances: bool = False, tracker: str = "fg", walkable=None):
     """Method ``fg`` (or ``fg_offline``, ``tracker="fg_offline"``) at one frame: that tracker's
     tracks (``obs.beliefs[tracker]``; the oracle's detections when no tracker ran), Alg. 1 on them,
     each hypothesis refined in its graph (``graph.refine``; else Alg. 1's samples as they are).
+    ``walkable``: the model's walkable prior already read on ``obs.blind.grid`` (None: read here).
 
     Returns:
         (the refined frame, the occupancy q before any virtual agent, timings in ms:
@@ -78,7 +79,7 @@ def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surface
 
     t0 = time.perf_counter()
     fobs = with_belief(obs, tracker)
-    wmask = walkable_mask(model, obs)
+    wmask = walkable_mask(model, obs) if walkable is None else walkable
     comm, occ, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng, walkable=wmask)
     t1 = time.perf_counter()
     if cfg.graph.refine:
