@@ -53,8 +53,9 @@ def _add_eval_args(p: argparse.ArgumentParser, *, robots_default: int | None) ->
     p.add_argument("--max-frames", type=int, default=None, help="cap on evaluated frames per robot (0 = all)")
     p.add_argument("--methods", type=str, default=None,
                    help="comma-separated: vanilla, pcf (pair-correlation baseline), ties, fg (factor-graph "
-                        "tracker + GTSAM refinement), fg_offline (offline smoother + fg); default: the config's "
-                        "evaluation.methods (vanilla,ties)")
+                        "tracker + GTSAM refinement), fg_offline (offline smoother + fg), uniform (Alg. 1's "
+                        "counts at chance positions, an ablation); default: the config's evaluation.methods "
+                        "(vanilla,ties)")
     p.add_argument("--hypotheses", type=int, default=None, help="H, imputed crowds per frame (paper: H samples)")
     p.add_argument("--ties", dest="ties_model", type=Path, default=None,
                    help="a social model .npz from 'socialfg ties' instead of learning on the training split")

@@ -321,7 +321,7 @@ class Config:
 # The methods a run can score (evaluation.methods). socialfg.evaluation.runner.METHODS is the same
 # tuple (a test holds them equal); it is spelled out here so that loading a config does not import
 # the evaluation stack.
-METHOD_NAMES = ("vanilla", "pcf", "ties", "fg", "fg_offline")
+METHOD_NAMES = ("vanilla", "pcf", "ties", "fg", "fg_offline", "uniform")
 
 # String keys: one of these.
 _CHOICES = {

@@ -39,6 +39,7 @@ from socialfg.evaluation.metrics import (
 )
 from socialfg.evaluation.perception import PerceptionLog, perception_scores
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
+from socialfg.imputation.chance import uniform_placement
 from socialfg.learning import learn_model
 from socialfg.pipeline import RobotPipeline, fg_frame, impute_frame, tie_lookup
 from socialfg.pipeline.frame import walkable_mask
@@ -57,7 +58,7 @@ from socialfg.types import (
 
 log = logging.getLogger(__name__)
 
-METHODS = ("vanilla", "pcf", "ties", "fg", "fg_offline")
+METHODS = ("vanilla", "pcf", "ties", "fg", "fg_offline", "uniform")
 DENSITY_RADIUS_M = 3.0  # crowd density = people per m^2 within this radius of the robot
 
 # progress(stage, total) -> advance(n): the CLI passes tqdm bars, the library stays silent.
@@ -215,6 +216,7 @@ def evaluate_robot(
     if "pcf" in methods and pcf_model is None:
         raise InputError("method 'pcf' needs a PCF model (evaluate() learns it on the training split)")
     off_rngs = iter(r_imp.spawn(max(1, len(frames))))
+    uni_rngs = iter(r_imp.spawn(max(1, len(frames))))  # spawned last: the other methods' draws stay
     plog = PerceptionLog()
     surfaces, extra = None, {}
     offline = "fg_offline" in methods
@@ -267,7 +269,7 @@ def evaluate_robot(
                                 sensor_sigma_m=cfg.imputation.sensor_sigma_m)
             times["pcf"] = 1e3 * (time.perf_counter() - tp)
             rows.extend(_hypothesis_rows("pcf", base, det.pos, hyps_p, pi, unseen, obs, hidden, xent, cfg=cfg))
-        if "ties" in methods or "fg" in methods or offline:
+        if "ties" in methods or "fg" in methods or offline or "uniform" in methods:
             _, occ, hyps = impute_frame(obs, model, lookup, cfg=cfg, rng=next(imp_rngs), walkable=wmask,
                                          timing=times)
             for acc, v in zip(reliab, reliability_counts(occ.q, label, mask=xmask, bins=RELIABILITY_BINS)):
@@ -277,6 +279,13 @@ def evaluate_robot(
             reliab[3] += reliability_counts(occ.q, pi_hidden, mask=xmask, bins=RELIABILITY_BINS)[1]
             if "ties" in methods:
                 rows.extend(_hypothesis_rows("ties", base, det.pos, hyps, pi, unseen, obs, hidden, xent, cfg=cfg))
+            if "uniform" in methods:  # Alg. 1's counts at chance positions: what q's placement adds
+                hyps_u = uniform_placement(occ, [len(hy) for hy in hyps], robot_pos=obs.robot_pos,
+                                           r_nav_m=cfg.imputation.r_nav_m,
+                                           min_separation_m=cfg.imputation.min_separation_m,
+                                           sensor_sigma_m=cfg.imputation.sensor_sigma_m, rng=next(uni_rngs))
+                rows.extend(_hypothesis_rows("uniform", base, det.pos, hyps_u, pi, unseen, obs, hidden, xent,
+                                             cfg=cfg))
             if "fg" in methods:
                 times.update(_fg_rows(rows, base, obs, model, lookup, surfaces, pi, unseen, hidden, xent, cfg=cfg,
                                       rng=next(fg_rngs), walkable=wmask))
