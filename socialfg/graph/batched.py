@@ -193,6 +193,22 @@ def batched_levenberg_marquardt(problem: Problem, *, cfg: GraphConfig, x0: NDArr
     return BatchedResult(x, error, iteration, converged)
 
 
+def covariance_of(h: NDArray) -> NDArray:
+    """H^{-1} of an information matrix, or ``LinAlgError`` where H is numerically singular.
+
+    Singular means a reciprocal 1-norm condition number at or below n * eps (LAPACK's rule, as
+    ``numpy.linalg.matrix_rank``): a rank-deficient H inverts, through rounding, to a huge finite
+    matrix that can even pass a Cholesky test, depending on the BLAS build and the CPU.
+    """
+    cov = np.linalg.inv(h)
+    if not np.all(np.isfinite(cov)):
+        raise np.linalg.LinAlgError("non-finite inverse")
+    if np.linalg.norm(h, 1) * np.linalg.norm(cov, 1) * len(h) * np.finfo(np.float64).eps >= 1.0:
+        raise np.linalg.LinAlgError("singular to working precision")
+    np.linalg.cholesky(0.5 * (cov + cov.T))
+    return cov
+
+
 def batched_marginals(problem: Problem, x: NDArray, var: NDArray) -> NDArray:
     """(len(var), 2, 2) marginal covariances of variables ``var`` from the problem linearised at
     ``x`` (the blocks of :math:`H^{-1}`, as ``gtsam.Marginals``).
@@ -204,10 +220,7 @@ def batched_marginals(problem: Problem, x: NDArray, var: NDArray) -> NDArray:
     h, _ = normal_equations(problem, x, dense=True)
     keep = np.repeat(used, 2)
     try:
-        cov = np.linalg.inv(h[np.ix_(keep, keep)])
-        if not np.all(np.isfinite(cov)):
-            raise np.linalg.LinAlgError("non-finite inverse")
-        np.linalg.cholesky(0.5 * (cov + cov.T))
+        cov = covariance_of(h[np.ix_(keep, keep)])
     except np.linalg.LinAlgError as exc:
         raise ConvergenceError(f"marginal_covariances: singular system, is a variable unconstrained? {exc}") from exc
     pos = np.cumsum(used) - 1  # variable index -> index among the used ones
@@ -376,10 +389,7 @@ def marginals_many(problems: list[Problem], results: list[BatchedResult], variab
         n_i = 2 * int(offsets[i + 1] - offsets[i])
         keep = np.repeat(used[offsets[i]:offsets[i + 1]], 2)
         try:
-            cov = np.linalg.inv(h[i, :n_i, :n_i][np.ix_(keep, keep)])
-            if not np.all(np.isfinite(cov)):
-                raise np.linalg.LinAlgError("non-finite inverse")
-            np.linalg.cholesky(0.5 * (cov + cov.T))
+            cov = covariance_of(h[i, :n_i, :n_i][np.ix_(keep, keep)])
         except np.linalg.LinAlgError:
             out.append(None)
             continue

@@ -252,8 +252,10 @@ def test_lockstep_many_equals_each_problem_alone():
     assert len({r.iterations for r in alone}) > 1  # the lockstep really has to keep them apart
     for a, b in zip(many, alone):
         assert (a.iterations, a.converged) == (b.iterations, b.converged)
-        assert a.error == pytest.approx(b.error, rel=1e-10, abs=1e-14)
-        np.testing.assert_allclose(a.x, b.x, atol=1e-9)
+        # equal up to rounding: a stacked LAPACK solve rounds differently from a single one, and
+        # the Cauchy problem amplifies it (1e-8 in x, 1e-10 in the error on one CPU, below both on the one it was written on)
+        assert a.error == pytest.approx(b.error, rel=1e-8, abs=1e-14)
+        np.testing.assert_allclose(a.x, b.x, atol=1e-7)
     var = [np.array([0, 2]), np.array([1]), np.array([5, 6]), np.array([3]), np.array([0])]
     for got, p, r, v in zip(marginals_many(problems, many, var), problems, many, var):
         np.testing.assert_allclose(got, batched_marginals(p, r.x, v), rtol=1e-8, atol=1e-14)
