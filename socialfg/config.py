@@ -155,6 +155,7 @@ class CommunityConfig:
 class ImputationConfig:
     eps_s: float = 0.5  # paper: 50 %
     r_s_m: float = 2.0  # paper
+    draw_min_q: float = 0.0  # cells with q at or below it are not drawn; 0 = the paper (every cell, in proportion to q)
     r_nav_m: float = 8.0  # paper silent; choice: the LiDAR range (the whole sensed neighbourhood)
     hypotheses: int = 10
     max_virtual: int = 40
@@ -374,7 +375,7 @@ _POSITIVE = {
 _UNIT_INTERVAL = {
     "data.validation_fraction", "sensing.dropout_prob", "sensing.mixed_pixel_prob", "detection.score_threshold",
     "detection.memory_alpha", "detection.stationary_memory_alpha", "detection.train_dropout_prob",
-    "background.static_ratio", "ties.min_presence", "imputation.eps_s",
+    "background.static_ratio", "ties.min_presence", "imputation.eps_s", "imputation.draw_min_q",
 }
 _AT_LEAST = {"pcf.relax_factor": 1.0}  # the tolerance is multiplied by it: below 1 would tighten it
 _AT_MOST = {

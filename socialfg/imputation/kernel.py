@@ -20,13 +20,14 @@ from socialfg._jit import HAVE_NUMBA, njit  # noqa: F401  (HAVE_NUMBA re-exporte
 @njit(cache=True, nogil=True)
 def sample_hypothesis(u, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q0, b_half, a_half,
                       kmax, box_row, absent_boxes, diff_boxes, exclusion, claim, claim_mode, m, bw, width,
-                      r_s2, eps_s, max_virtual, tie_evidence, tie_q):  # pragma: no cover - compiled
+                      r_s2, eps_s, max_virtual, tie_evidence, tie_q, draw_min_q=0.0):  # pragma: no cover - compiled
     """One hypothesis of Alg. 1 on the active cells (arrays as prepared by ``impute``).
 
     Args:
         u: (max_virtual,) the hypothesis' uniform draws, in order.
         order, rank: the draw order of the active cells (``sampling.draw_order``) and its inverse.
         claim_mode: 0 no claim, 1 subtract (``claim`` is a kernel), 2 multiply (an overlap).
+        draw_min_q: cells with q at or below it are not drawn (``ImputationConfig.draw_min_q``).
     Returns:
         (chosen active-cell indices (v,), their communities (v,), the hypothesis' error).
     """
@@ -45,7 +46,7 @@ def sample_hypothesis(u, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, ph
     while v < max_virtual and n_a > 0:
         qmax = -np.inf
         for i in range(n_a):
-            qn[i] = q[i] if in_nav[i] else 0.0
+            qn[i] = q[i] if in_nav[i] and (draw_min_q <= 0.0 or q[i] > draw_min_q) else 0.0
             if qn[i] > qmax:
                 qmax = qn[i]
         if not qmax > eps_s:  # Alg. 1, line 20

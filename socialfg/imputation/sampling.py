@@ -102,6 +102,9 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
       the local-maximum search (radius ``cfg.r_s_m``) may leave the disk, and a tie in q within
       1e-12 goes to the cell first in that order;
     * at most ``cfg.max_virtual`` virtual agents per hypothesis;
+    * with ``cfg.draw_min_q`` > 0 (not the paper; default 0) only cells with q above it are drawn
+      (a precision-first draw: the paper draws from every cell in proportion to q, so most agents
+      land where q is small even while the loop runs on q's maximum above ``eps_s``);
     * within a hypothesis q is only kept up to date within ``r_nav + r_s`` of the robot (the
       only cells the loop reads);
     * q is set to 0 within ``cfg.min_separation_m`` of each new agent (body exclusion), and stays
@@ -201,7 +204,8 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
             js, ks, err = sample_hypothesis(
                 g.random(cfg.max_virtual), order, rank, in_nav, ay, ax, ayx, L0, top64, phi_half, phi_sum_half,
                 base0, q_act0, b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim,
-                claim_mode, tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q)
+                claim_mode, tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q,
+                cfg.draw_min_q)
             chosen = list(zip(ay[js].tolist(), ax[js].tolist(), ks.tolist()))
         else:
             chosen, err = _sample_numpy(g, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0,
@@ -294,7 +298,8 @@ def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, ayx, L0, 
     chosen: list[tuple[int, int, int]] = []
     err = 0.0
     while len(chosen) < cfg.max_virtual and len(q_act0):
-        qn = np.where(in_nav, q, 0.0)
+        drawable = in_nav if cfg.draw_min_q <= 0.0 else in_nav & (q > cfg.draw_min_q)
+        qn = np.where(drawable, q, 0.0)
         if not qn.max() > cfg.eps_s:  # Alg. 1, line 20
             break
         # Alg. 1, line 21: draw x ~ q on the r_nav disk, then the local maximum of q within r_s.

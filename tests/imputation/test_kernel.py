@@ -32,7 +32,8 @@ def dense_obs():
     return cfg, api.load_model(), obs
 
 
-@pytest.mark.parametrize("over", [{}, {"claim": False}, {"tie_evidence": False}, {"max_virtual": 3}])
+@pytest.mark.parametrize("over", [{}, {"claim": False}, {"tie_evidence": False}, {"max_virtual": 3},
+                                  {"draw_min_q": 0.3}])
 def test_kernel_draws_what_the_numpy_loop_draws(dense_obs, over):
     cfg, model, obs = dense_obs
     lookup = tie_lookup(model.ties, cfg)
@@ -53,3 +54,27 @@ def test_kernel_draws_what_the_numpy_loop_draws(dense_obs, over):
             assert a.error == pytest.approx(b.error, rel=1e-12, abs=1e-12)
             total += len(a)
     assert total > (5 if over.get("max_virtual") else 20)  # the frames do impute people
+
+
+def test_a_draw_floor_places_every_agent_where_q_was_above_it(dense_obs):
+    """imputation.draw_min_q: each agent sits on a cell whose q, when it was placed, exceeded the
+    floor (the local-maximum move only climbs), so the error -sum log q is below n log(1/floor)."""
+    cfg, model, obs = dense_obs
+    lookup = tie_lookup(model.ties, cfg)
+    floor = 0.75  # above the mean q of the agents drawn without it on these dense frames
+    placed, unfloored = 0, 0.0
+    for o in obs:
+        det = o.detections
+        comm = build_communities(det.pos, det.vel, o.strong, o.blind.grid, cfg=cfg.communities)
+        for d_min in (0.0, floor):
+            icfg = dataclasses.replace(cfg.imputation, gate=False, draw_min_q=d_min)
+            _, hyps = impute(det, comm, o.blind, lookup, model.calibration, robot_pos=o.robot_pos, cfg=icfg,
+                             rng=np.random.default_rng(3))
+            worst = max((h.error / len(h) for h in hyps if len(h)), default=0.0)
+            if d_min:
+                placed += sum(len(h) for h in hyps)
+                assert worst < np.log(1.0 / floor)
+            else:
+                unfloored = max(unfloored, worst)
+    assert placed > 0
+    assert unfloored > np.log(1.0 / floor)  # without the floor agents did land below it
