@@ -155,7 +155,7 @@ class CommunityConfig:
 class ImputationConfig:
     eps_s: float = 0.5  # paper: 50 %
     r_s_m: float = 2.0  # paper
-    draw_min_q: float = 0.0  # cells with q at or below it are not drawn; 0 = the paper (every cell, in proportion to q)
+    draw_min_q: float = 0.5  # cells with q at or below it are not drawn (chosen on validation, docs/tuning.md); 0 = the paper
     r_nav_m: float = 8.0  # paper silent; choice: the LiDAR range (the whole sensed neighbourhood)
     hypotheses: int = 10
     max_virtual: int = 40
