@@ -30,7 +30,7 @@ def _mse(path: Path, methods: tuple[str, ...], tmp_path: Path, model=None, *, ro
 
 def test_dense_hermes_fg_beats_ties_beats_vanilla(tmp_path):
     """At the size of the README's transfer table (5 robots x 15 frames, H = 5; its "own" row):
-    with 2 robots x 8 frames the fg-ties gap (0.207 vs 0.269 there) is inside the noise."""
+    with 2 robots x 8 frames the fg-ties gap (0.212 vs 0.260 there) is inside the noise."""
     mse = _mse(RAW / "HERMES/Corridor-1D/uo-180-180-180.txt", ("vanilla", "ties", "fg"), tmp_path,
                robots=5, frames=15, hypotheses=5)
     assert mse["fg"] < mse["ties"] < mse["vanilla"], mse
@@ -48,7 +48,7 @@ def test_sparse_hermes_ties_never_worse_than_vanilla(tmp_path):
 
 def test_default_model_never_worse_than_vanilla_on_a_sparse_run(tmp_path):
     """The model shipped with the package (smooth --bag's) on the sparse uo-050 and bo-075 runs.
-    Not on bo-360-050-050, where it loses (1.36 x vanilla in results/transfer; docs/choices.md,
+    Not on bo-360-050-050, where it loses (1.042 x vanilla in results/transfer; docs/choices.md,
     known weak spots): this guards what the README claims, and the README states that loss."""
     from socialfg.api import load_model
 
