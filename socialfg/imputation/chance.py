@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from socialfg.errors import ShapeError
+from socialfg.imputation.sampling import disk_cells
 from socialfg.types import Hypothesis, OccupancyGrid
 
 
@@ -26,13 +27,8 @@ def allowed_cells(q: OccupancyGrid, *, robot_pos: NDArray, r_nav_m: float) -> ND
     robot_pos = np.asarray(robot_pos, dtype=np.float64).reshape(-1)
     if robot_pos.shape != (2,):
         raise ShapeError(f"allowed_cells: robot_pos must have shape (2,), found {robot_pos.shape}")
-    grid = q.grid
-    h, w = grid.shape
-    iy, ix = np.mgrid[0:h, 0:w]
-    cx = grid.origin[0] + (ix + 0.5) / grid.cells_per_m
-    cy = grid.origin[1] + (iy + 0.5) / grid.cells_per_m
-    near = (cx - robot_pos[0]) ** 2 + (cy - robot_pos[1]) ** 2 <= r_nav_m**2
-    return np.flatnonzero(near & (q.q > 0))
+    near = disk_cells(q.grid, robot_pos, r_nav_m)
+    return near[q.q.ravel()[near] > 0]
 
 
 def uniform_placement(q: OccupancyGrid, counts: Sequence[int], *, robot_pos: NDArray, r_nav_m: float,
@@ -57,10 +53,8 @@ def uniform_placement(q: OccupancyGrid, counts: Sequence[int], *, robot_pos: NDA
     """
     if any(int(c) < 0 for c in counts):
         raise ShapeError(f"uniform_placement: counts must be >= 0, found {list(counts)}")
-    grid = q.grid
-    w = grid.shape[1]
     cells = allowed_cells(q, robot_pos=robot_pos, r_nav_m=r_nav_m)
-    centres = grid.origin + (np.column_stack([cells % w, cells // w]) + 0.5) / grid.cells_per_m
+    centres = q.grid.centers().reshape(-1, 2)[cells]
     var = sensor_sigma_m**2
     hyps = []
     for h, (count, g) in enumerate(zip(counts, rng.spawn(len(counts)))):

@@ -102,7 +102,7 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
       the local-maximum search (radius ``cfg.r_s_m``) may leave the disk, and a tie in q within
       1e-12 goes to the cell first in that order;
     * at most ``cfg.max_virtual`` virtual agents per hypothesis;
-    * with ``cfg.draw_min_q`` > 0 (not the paper; default 0) only cells with q above it are drawn
+    * with ``cfg.draw_min_q`` > 0 (not the paper, which is 0; default 0.5) only cells with q above it are drawn
       (a precision-first draw: the paper draws from every cell in proportion to q, so most agents
       land where q is small even while the loop runs on q's maximum above ``eps_s``);
     * within a hypothesis q is only kept up to date within ``r_nav + r_s`` of the robot (the
