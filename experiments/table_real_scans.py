@@ -132,7 +132,7 @@ def figure(cfg, ann, smooth_dir: Path, out: Path, *, name: str = "positive_4") -
     ks, idx = matched_scans(ann, rec.scans)
     pick = dict(zip(idx.tolist(), ks.tolist()))  # recording scan -> annotated scan
     raw = [det.detect(s) for s in rec.scans]  # in time order: the memory needs the scans before
-    kept = [reject_background(d, static, bg) for d in raw]
+    kept = [reject_background(d, static, bg, s) for d, s in zip(raw, rec.scans)]
     th = cfg.detection.score_threshold
     n_rej = {i: int((raw[i].score >= th).sum() - (kept[i].score >= th).sum()) for i in pick}
     i = max(n_rej, key=lambda j: (n_rej[j], -j))

@@ -95,6 +95,13 @@ class DetectionConfig:
     train_lr: float = 1e-3
     train_noise_std_m: float = 0.01
     train_dropout_prob: float = 0.01
+    # Near-range people (train-detector): this share of the training robots follow their pedestrian (who stays in
+    # the crowd) lagging train_follow_lag_s behind on the same path, so that person walks 0.3-1.5 m in front of
+    # the sensor (a robot replacing a pedestrian rarely sees anybody that close; a still scanner beside a
+    # walkway does). 0 = off (drspaam_small.pt); configs/detector_real.toml sets it for drspaam_real.pt.
+    train_follow_fraction: float = 0.0
+    train_follow_lag_min_s: float = 0.3  # s, each follower's lag is drawn uniformly between these two
+    train_follow_lag_max_s: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -125,6 +132,12 @@ class BackgroundConfig:
     radius_m: float = 0.3  # m, a detection is background when a static cell lies within this of its centre
     # (0.2 -> 0.3 on the training bags positive_3 / positive_6: other detections 1.66 -> 1.00, 0.55 -> 0.37
     # per scan, person recall -0.005; furniture detections sit between two legs or behind one)
+    support_m: float = 0.2  # m, with a scan given: a detection's own returns are the scan's returns within this
+    # of its centre; 0 = the centre rule alone (radius_m). Choice: 2026-12-22, see support_static_fraction
+    support_static_fraction: float = 0.7  # background when at least this share of its own returns hit static cells
+    # (a person beside a chair has returns in free space, the chair's in static cells). Chosen on the training bags
+    # positive_3 / positive_6 by mean(recall - others/10) at threshold 0.5: centre rule 0.766, support 0.2 m with
+    # 0.5 / 0.7 / 0.9 of returns 0.7735 / 0.7765 / 0.7755 (0.15 and 0.25 m level); see docs/tuning.md
     confirm_motion_m: float = 0.3  # with the map on, Vanilla-MOT also confirms a track only once it moved this far
     offline: bool = True  # a whole recording: the map from every scan (hindsight); false = only past scans
     no_return_free_m: float = 8.0  # m, a ray without a return counts as seeing free space out to this (0 = sees nothing)
@@ -274,6 +287,9 @@ class OfflineConfig:
     free_penalty: float = 2.0  # link cost per scan that saw the bridge's position free (not tuned)
     link_min_hits: int = 2  # tracklets with fewer detections are not linked (single-scan clutter; not tuned)
     min_hits: int = 6  # tracks with fewer detections are dropped (3: +0.05, 10: +0.03, within noise; MOTA best at 6)
+    min_travel_m: float = 0.0  # m, tracks whose detections never get this far from their first are dropped
+    # (0 = off; run_recording sets background.confirm_motion_m here when the background map is on: a recorded
+    # bag's motion confirmation, with hindsight, so a walker's track keeps its still start)
     # 3. smoothing
     motion_qc: float = 0.02  # m^2/s^3, WNOA density of the whole-recording graph (0.1: +0.01 at sigma 0.1)
     vel_prior_sigma_mps: float = 2.0  # m/s, weak prior on a track's first velocity (not tuned)
@@ -351,6 +367,7 @@ _POSITIVE = {
     "sensing.cells_per_m", "sensing.window_half_m",
     "detection.min_visible_rays", "detection.min_segment_points", "detection.max_leg_radius_m",
     "detection.cutout_window_m", "detection.cutout_points", "detection.cutout_depth_m",  # cutouts divide by depth
+    "detection.train_follow_lag_min_s", "detection.train_follow_lag_max_s",  # a lag of 0 puts the sensor in a body
     "detection.train_scans", "detection.train_epochs", "detection.train_batch", "detection.train_lr",
     # meas_noise_std_m = 0 makes the innovation covariance singular (the Mahalanobis gate inverts it)
     "tracking.meas_noise_std_m", "tracking.gate_chi2", "tracking.gate_distance_m",
@@ -375,7 +392,9 @@ _POSITIVE = {
 _UNIT_INTERVAL = {
     "data.validation_fraction", "sensing.dropout_prob", "sensing.mixed_pixel_prob", "detection.score_threshold",
     "detection.memory_alpha", "detection.stationary_memory_alpha", "detection.train_dropout_prob",
-    "background.static_ratio", "ties.min_presence", "imputation.eps_s", "imputation.draw_min_q",
+    "detection.train_follow_fraction",
+    "background.static_ratio", "background.support_static_fraction", "ties.min_presence", "imputation.eps_s",
+    "imputation.draw_min_q",
 }
 _AT_LEAST = {"pcf.relax_factor": 1.0}  # the tolerance is multiplied by it: below 1 would tighten it
 _AT_MOST = {
@@ -401,6 +420,7 @@ _ORDERED = (
     ("data.validation_fraction", "data.train_fraction", True),  # validation is the end of the training range
     ("tracking.birth_hits", "tracking.birth_window", False),  # more hits than frames could never confirm
     ("ties.r_bin_m", "ties.r_max_m", False),  # a radial bin wider than the tie disk
+    ("detection.train_follow_lag_min_s", "detection.train_follow_lag_max_s", False),
 )
 # (key, value, key that must then be > 0, why).
 _NEEDS_POSITIVE = (

@@ -50,7 +50,8 @@ from socialfg.config import BackgroundConfig
 from socialfg.errors import ConfigError, ShapeError
 from socialfg.types import BoolArray, Detections, FloatArray, IntArray, Scan
 
-__all__ = ["StaticReturnMap", "reject_background", "reject_background_sequence", "static_points"]
+__all__ = ["StaticReturnMap", "reject_background", "reject_background_sequence", "static_points", "background_mask",
+           "own_returns_static"]
 
 #: Relative tolerance on the spacing of ray angles: LaserScan angles are ``angle_min + i * inc``.
 _UNIFORM_RTOL = 1e-6
@@ -272,13 +273,64 @@ def static_points(scan: Scan, static_map: StaticReturnMap, *, radius_m: float = 
     return out
 
 
-def reject_background(detections: Detections, static_map: StaticReturnMap, cfg: BackgroundConfig) -> Detections:
-    """The detections without a static cell within ``cfg.radius_m`` of their centre.
+def own_returns_static(scan: Scan, static_map: StaticReturnMap, pos: FloatArray,
+                       support_m: float) -> tuple[FloatArray, IntArray]:
+    """Per detection centre (M, 2): the share of ``scan``'s returns within ``support_m`` of it that
+    hit a static cell (or within one cell of one), and how many returns that is (0: no return of its
+    own, share 0).
+
+    Choice (the support rule): a detection is judged by the returns it stands on, not by what lies
+    near its centre. A chair leg's returns fall in cells hit in nearly every scan; a person passing
+    beside the chair, or 0.2 m in front of a pillar, returns from cells that are seen through
+    otherwise. The centre rule (a static cell within ``radius_m`` of the centre) cannot tell those
+    apart: on ``positive_4.bag`` it dropped the person in 18 of 295 annotated scans as they passed
+    within 0.3 m of a post in front of the scanner.
+    """
+    p = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+    share = np.zeros(len(p))
+    count = np.zeros(len(p), dtype=np.int64)
+    ok = _returns(scan)
+    if not (len(p) and ok.any()):
+        return share, count
+    ang = scan.angles[ok] + scan.pose[2]
+    r = scan.ranges[ok]
+    pts = np.stack([scan.pose[0] + r * np.cos(ang), scan.pose[1] + r * np.sin(ang)], axis=1)
+    # A return counts as static when a static cell lies within one cell side of it: a surface's returns
+    # jitter across cell edges by range noise, and the row of cells behind the surface is the one that
+    # turns static (the rows in front are seen through between hits).
+    static = static_map.near_static(pts, static_map.cell_m)
+    near = np.linalg.norm(pts[None, :, :] - p[:, None, :], axis=-1) <= support_m  # (M, P)
+    count[:] = near.sum(axis=1)
+    share[count > 0] = (near & static[None, :]).sum(axis=1)[count > 0] / count[count > 0]
+    return share, count
+
+
+def background_mask(detections: Detections, static_map: StaticReturnMap, cfg: BackgroundConfig,
+                    scan: Scan | None = None) -> BoolArray:
+    """(M,) which detections are background.
+
+    With ``scan`` (the scan they were detected in) and ``cfg.support_m > 0``: a detection with
+    returns of its own within ``support_m`` is background when at least
+    ``cfg.support_static_fraction`` of them hit static cells (:func:`own_returns_static`); one with
+    none, and every detection without ``scan``, by the centre rule (a static cell within
+    ``cfg.radius_m`` of its centre).
+    """
+    centre = static_map.near_static(detections.pos, cfg.radius_m)
+    if scan is None or cfg.support_m <= 0 or len(detections) == 0:
+        return centre
+    share, count = own_returns_static(scan, static_map, detections.pos, cfg.support_m)
+    return np.where(count > 0, share >= cfg.support_static_fraction, centre)
+
+
+def reject_background(detections: Detections, static_map: StaticReturnMap, cfg: BackgroundConfig,
+                      scan: Scan | None = None) -> Detections:
+    """The detections that are not background (:func:`background_mask`; give ``scan``, the scan they
+    were detected in, for the support rule).
 
     Every other field of the kept detections (``t``, ``vel``, ``cov``, ``score``, ``track_id``) is
     passed through unchanged, in the original order. ``cfg.enabled`` is the caller's business.
     """
-    keep = ~static_map.near_static(detections.pos, cfg.radius_m)
+    keep = ~background_mask(detections, static_map, cfg, scan)
     d = detections
     return Detections(d.t, d.pos[keep], d.vel[keep], d.cov[keep], d.score[keep], d.track_id[keep])
 
@@ -298,10 +350,10 @@ def reject_background_sequence(scans: Sequence[Scan], detections: Sequence[Detec
         raise ShapeError(f"reject_background_sequence: {len(scans)} scans but {len(detections)} detections")
     if cfg.offline:
         m = StaticReturnMap.from_scans(scans if map_scans is None else map_scans, cfg)
-        return [reject_background(d, m, cfg) for d in detections]
+        return [reject_background(d, m, cfg, s) for s, d in zip(scans, detections)]
     m = StaticReturnMap(cfg)
     out = []
     for s, d in zip(scans, detections):
         m.update(s)
-        out.append(reject_background(d, m, cfg))
+        out.append(reject_background(d, m, cfg, s))
     return out

@@ -24,6 +24,7 @@ from socialfg.data import eligible_agents, training_part
 from socialfg.detection.cutouts import point_xy, scan_cutouts, to_polar_frame
 from socialfg.errors import InputError
 from socialfg.sensing import scan_frames
+from socialfg.sensing.robot import lagged_path, robot_path
 from socialfg.types import Scene
 
 log = logging.getLogger(__name__)
@@ -72,6 +73,15 @@ def scan_labels(scan, gt_id: NDArray, gt_pos: NDArray, idx: NDArray, *,
         pt = point_xy(scan.angles, scan.ranges, idx[label])
         offset[label] = to_polar_frame(centre - pt, scan.angles[idx[label]]).astype(np.float32)
     return label, ignore, offset
+
+
+def inside_a_body(sf) -> bool:
+    """Whether the sensor of a :class:`~socialfg.sensing.replay.ScanFrame` lies within 0.1 m of a
+    leg or body circle (a follower's scan from inside somebody is not a scan anyone records)."""
+    if len(sf.circles) == 0:
+        return False
+    d = np.linalg.norm(sf.circles[:, :2] - sf.scan.pose[:2], axis=1)
+    return bool(np.any(d < sf.circles[:, 2] + 0.1))
 
 
 def generate_training_data(
@@ -137,10 +147,18 @@ def generate_training_data(
                 prev_of = dict(zip(wanted.tolist(), before.tolist()))
                 request = np.unique(np.concatenate([wanted, before]))
             sims = {}
-            for sf in scan_frames(train, scene.obstacles, int(rid), cfg=sim_cfg.sensing, rng=r_rng, frames=request):
+            robot_id, path = int(rid), None
+            if det.train_follow_fraction > 0 and r_rng.random() < det.train_follow_fraction:
+                lag = r_rng.uniform(det.train_follow_lag_min_s, det.train_follow_lag_max_s)
+                path = lagged_path(robot_path(train, int(rid), cfg=sim_cfg.sensing), lag)
+                robot_id = -1  # the followed pedestrian stays in the crowd, just ahead of the sensor
+            for sf in scan_frames(train, scene.obstacles, robot_id, cfg=sim_cfg.sensing, rng=r_rng, frames=request,
+                                  path=path):
                 sims[sf.frame] = sf
                 if temporal and sf.frame not in prev_of:
                     continue
+                if path is not None and inside_a_body(sf):
+                    continue  # the follower caught up with a still pedestrian, or someone crossed its spot
                 scan, gt_id, gt_pos = sf.scan, sf.gt_id, sf.gt_pos
                 idx, cut = scan_cutouts(scan, det, previous=sims[prev_of[sf.frame]].scan if temporal else None)
                 lab, ign, off = scan_labels(scan, gt_id, gt_pos, idx,

@@ -139,6 +139,19 @@ def imputed_indices(t: NDArray, *, cfg: Config) -> NDArray:
     return np.asarray(out, dtype=np.int64)
 
 
+def motion_confirmed(cfg: Config) -> Config:
+    """With the background map on (a recorded bag: furniture), every tracker confirms by motion:
+    Vanilla-MOT and the fg tracker's front end need ``background.confirm_motion_m`` of travel
+    before a track is confirmed (``tracking.confirm_motion_m``), and the offline smoother drops
+    tracks that never travel that far (``offline.min_travel_m``). Off, ``cfg`` unchanged."""
+    bg = cfg.background
+    if not bg.enabled or bg.confirm_motion_m <= 0:
+        return cfg
+    return replace(cfg, tracking=replace(cfg.tracking, confirm_motion_m=max(cfg.tracking.confirm_motion_m,
+                                                                            bg.confirm_motion_m)),
+                   offline=replace(cfg.offline, min_travel_m=max(cfg.offline.min_travel_m, bg.confirm_motion_m)))
+
+
 def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng: np.random.Generator,
                   progress: Progress = _no_progress, source: str = "recording") -> RecordingEstimate:
     """Steps 1-4 of the module docstring over ``scans`` (time order, sensor poses in the world).
@@ -161,6 +174,7 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
         raise InputError(f"{source}: the oracle detector reads ground truth; a recording has none "
                          "(use --detector learned or geometric)")
     t = check_times(scans, source)
+    cfg = motion_confirmed(cfg)
     hist = history_len(cfg, scan_period_s(t))
     surfaces = TieSurfaces.from_model(model.ties)
     background = None

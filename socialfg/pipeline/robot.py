@@ -186,7 +186,7 @@ class RobotPipeline:
             if self.background is not None:
                 if self.background_online:  # causal: this scan and the ones before it
                     self.background.update(scan)
-                raw = reject_background(raw, self.background, cfg.background)
+                raw = reject_background(raw, self.background, cfg.background, scan)
             t2 = time.perf_counter()
             kept = above_threshold(raw, cfg.detection.score_threshold)
             tracks = self.tracker.step(kept, t=t, blind=blind)

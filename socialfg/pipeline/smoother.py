@@ -129,7 +129,8 @@ class OfflineSmoother:
                            free_penalty=o.free_penalty, min_hits=o.link_min_hits, flow=flow,
                            flow_own_weight=o.flow_own_weight, flow_qc=o.flow_qc)
         chains = [c for c in link_chains(len(tracklets), links, cost_max=o.link_cost_max)
-                  if sum(tracklets[i].hits for i in c) >= o.min_hits]
+                  if sum(tracklets[i].hits for i in c) >= o.min_hits
+                  and (o.min_travel_m <= 0 or travel_m([tracklets[i] for i in c]) >= o.min_travel_m)]
         logger.debug("OfflineSmoother: %d tracklets, %d candidate links, %d tracks", len(tracklets), len(links),
                      len(chains))
         # 3. one graph of every track over its life
@@ -141,6 +142,16 @@ class OfflineSmoother:
                           depth=view.depth, free_tol_m=o.free_tol_m, occlusion_sigma_m=o.occlusion_sigma_m,
                           flow_sigma=o.flow_prior_sigma_mps)
         return assemble(times, spans, sm)
+
+
+def travel_m(chain: Sequence) -> float:
+    """How far a chain's detections get from its first one, metres (the chain's tracklets in time order).
+
+    Choice: the motion confirmation of Vanilla-MOT (``tracking.confirm_motion_m``, the largest
+    distance from the birth position), judged over the whole track with hindsight: a person who
+    stands still before walking keeps the still part, which the online rule cannot confirm."""
+    z = np.concatenate([tr.z for tr in chain])
+    return float(np.max(np.linalg.norm(z - z[0], axis=1))) if len(z) else 0.0
 
 
 def assemble(times: NDArray, spans: Sequence[Span], smoothed: Sequence[Smoothed]) -> list[Tracks]:

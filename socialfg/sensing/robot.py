@@ -78,6 +78,26 @@ def robot_path(traj: Trajectories, agent_id: int, *, cfg: SensingConfig) -> Robo
                      replaced_id=int(agent_id))
 
 
+def lagged_path(path: RobotPath, lag_s: float) -> RobotPath:
+    """A robot following ``path``'s pedestrian on the same path, ``lag_s`` seconds behind.
+
+    Row k of the result is at time ``t[k]`` (from ``t[0] + lag_s`` on) with the pose and velocity
+    the pedestrian had at the latest recorded time <= ``t[k] - lag_s``. The pedestrian is *not*
+    replaced (``replaced_id`` = -1): they stay in the crowd, walking ``lag_s`` x their speed ahead
+    of the sensor, and the follower stays on ground someone walked (never inside a wall).
+
+    Raises:
+        ValueError: ``lag_s`` not positive.
+    """
+    if not lag_s > 0:
+        raise ValueError(f"lagged_path: lag_s must be > 0, got {lag_s}")
+    t = np.asarray(path.t, dtype=np.float64)
+    later = np.flatnonzero(t >= t[0] + lag_s - 1e-9) if len(t) else np.zeros(0, dtype=np.int64)
+    src = np.searchsorted(t, t[later] - lag_s + 1e-9, side="right") - 1
+    return RobotPath(frame=path.frame[later], t=t[later], pos=path.pos[src], heading=path.heading[src],
+                     vel=path.vel[src], replaced_id=-1)
+
+
 def crowd_without(traj: Trajectories, agent_id: int) -> Trajectories:
     """The table without pedestrian ``agent_id`` (who became the robot); unknown ids drop nothing."""
     return traj.select(traj.agent_id != int(agent_id))

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from socialfg.config import BackgroundConfig, SensingConfig
-from socialfg.detection.background import (StaticReturnMap, reject_background, reject_background_sequence,
-                                           static_points)
+from socialfg.detection.background import (StaticReturnMap, background_mask, own_returns_static, reject_background,
+                                           reject_background_sequence, static_points)
 from socialfg.errors import ConfigError, ShapeError
 from socialfg.sensing import simulate_scan
 from socialfg.types import Detections, Obstacles, Scan
@@ -76,6 +76,29 @@ def test_reject_background_drops_the_chair_and_keeps_the_walker(room_map):
     for name in ("vel", "cov", "score", "track_id"):
         np.testing.assert_array_equal(getattr(out, name), getattr(d, name)[[0, 2]])
     assert len(reject_background(dets(0.0, np.zeros((0, 2))), room_map, CFG)) == 0
+
+
+def test_support_rule_keeps_a_person_beside_the_chair_and_drops_the_chair(room_map):
+    # A person stands 0.27 m from the chair leg (the map never saw them: their cells are seen
+    # through in every mapped scan). The centre rule drops them (a static cell within 0.3 m of the
+    # centre); by the returns they stand on, they are not background and the chair still is.
+    person = np.array([[2.0, 1.32, 0.12]])
+    scan = simulate_scan(np.zeros(3), np.concatenate([CHAIR, person]), np.array([-1, 9]), WALL, t=9.0, cfg=SENSING)
+    d = dets(9.0, [[2.0, 1.32], [2.02, 0.98], [2.2, 1.1], [-2.0, 3.0]])  # person, chair, behind chair, free
+    share, count = own_returns_static(scan, room_map, d.pos, CFG.support_m)
+    assert count[0] >= 3 and share[0] == 0.0  # the person's own returns: none static
+    assert count[1] >= 1 and share[1] == 1.0  # the chair's: all static
+    assert count[2] == 0 and count[3] == 0  # no return of their own within 0.2 m
+    np.testing.assert_array_equal(background_mask(d, room_map, CFG), [True, True, True, False])  # centre rule
+    np.testing.assert_array_equal(background_mask(d, room_map, CFG, scan), [False, True, True, False])
+    out = reject_background(d, room_map, CFG, scan)
+    np.testing.assert_array_equal(out.track_id, d.track_id[[0, 3]])
+    centre_only = dataclasses.replace(CFG, support_m=0.0)
+    np.testing.assert_array_equal(background_mask(d, room_map, centre_only, scan), [True, True, True, False])
+    # the share threshold is what decides: above the chair's share nothing is background by support
+    lax = dataclasses.replace(CFG, support_static_fraction=1.0)
+    assert background_mask(d, room_map, lax, scan)[1]  # 1.0 of 1.0 still counts
+    assert not background_mask(dets(9.0, np.zeros((0, 2))), room_map, CFG, scan).size
 
 
 def test_static_points_flags_the_wall_rays_only(room_map):

@@ -218,3 +218,32 @@ def test_cluster_votes_compiled_equals_numpy(support):
     np.testing.assert_allclose(a[0], b[0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(a[1], b[1], rtol=1e-12)
     np.testing.assert_array_equal(a[2], b[2])
+
+
+def test_followers_see_their_pedestrian_close_ahead(zara):
+    """A follower (detection.train_follow_fraction) scans its pedestrian from 0.3-1.0 s behind: on
+    zara01 the nearest person is within 1.5 m in most of its scans, far closer than when the robot
+    replaces that pedestrian; the training data then holds those people's points."""
+    from socialfg.data import training_part
+    from socialfg.detection.training import inside_a_body
+    from socialfg.sensing import robot_path, scan_frames
+    from socialfg.sensing.robot import lagged_path
+
+    cfg = Config()
+    train = training_part(zara.trajectories, cfg.data)
+    rid = int(np.bincount(train.agent_id).argmax())  # the longest-observed pedestrian
+    frames = train.frame[train.agent_id == rid][::4]
+    path = lagged_path(robot_path(train, rid, cfg=cfg.sensing), 0.6)
+    near, replaced = [], []
+    for sf in scan_frames(train, zara.obstacles, -1, cfg=cfg.sensing, rng=np.random.default_rng(0), frames=frames,
+                          path=path):
+        assert rid in sf.gt_id  # the pedestrian stays in the crowd
+        if not inside_a_body(sf):
+            near.append(np.linalg.norm(sf.gt_pos[sf.gt_id == rid][0] - sf.scan.pose[:2]))
+    for sf in scan_frames(train, zara.obstacles, rid, cfg=cfg.sensing, rng=np.random.default_rng(0), frames=frames):
+        if len(sf.gt_pos):
+            replaced.append(np.min(np.linalg.norm(sf.gt_pos - sf.scan.pose[:2], axis=1)))
+    assert len(near) >= 10 and np.median(near) < 1.5 and np.median(near) < 0.5 * np.median(replaced)
+    follow = dataclasses.replace(cfg, detection=dataclasses.replace(cfg.detection, train_follow_fraction=1.0))
+    cut, label, offset, meta = generate_training_data([zara], cfg=follow, n_scans=6, rng=np.random.default_rng(0))
+    assert len(meta["scene"]) == 6 and 0 < label.sum() < len(label)

@@ -5,6 +5,7 @@ import pytest
 from socialfg.config import SensingConfig
 from socialfg.errors import InputError
 from socialfg.sensing import crowd_without, robot_path, smooth_velocity
+from socialfg.sensing.robot import lagged_path
 from socialfg.types import Trajectories
 
 CFG = SensingConfig()
@@ -59,3 +60,19 @@ def test_crowd_without():
     traj = _table(np.ones((5, 2)))
     rest = crowd_without(traj, 1)
     assert len(rest) == 5 and set(rest.agent_id.tolist()) == {2}
+
+
+def test_lagged_path_follows_half_a_second_behind():
+    vel = np.tile([1.2, 0.0], (40, 1))  # 1.2 m/s along x, 10 rows per second
+    path = robot_path(_table(vel), 1, cfg=CFG)
+    lag = lagged_path(path, 0.5)
+    assert lag.replaced_id == -1 and len(lag.t) == 35  # the first 0.5 s have nobody to follow yet
+    np.testing.assert_array_equal(lag.frame, path.frame[5:])
+    np.testing.assert_allclose(lag.pos, path.pos[:35])  # where the pedestrian was 0.5 s before
+    np.testing.assert_allclose(lag.heading, path.heading[:35])
+    # so the pedestrian walks 0.6 m ahead of the follower
+    np.testing.assert_allclose(np.linalg.norm(path.pos[5:] - lag.pos, axis=1), 0.6, atol=1e-9)
+    # a lag between recorded rows takes the latest row at or before t - lag
+    np.testing.assert_allclose(lagged_path(path, 0.55).pos, path.pos[:34])
+    with pytest.raises(ValueError, match="lag_s must be > 0"):
+        lagged_path(path, 0.0)
