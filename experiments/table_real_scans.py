@@ -186,17 +186,54 @@ def memory_sweep(cfg, anns, recs) -> dict[float, float]:
     return out
 
 
+SUPPORT_M = (0.0, 0.15, 0.2, 0.25)  # 0 = the centre rule alone
+SUPPORT_FRACTIONS = (0.5, 0.7, 0.9)
+
+
+def background_sweep(cfg, anns, recs) -> dict[tuple[float, float], float]:
+    """How ``background.support_m`` and ``support_static_fraction`` were chosen: on the *training*
+    bags only, the real-scan detector with memory, the offline static-return map of each recording,
+    and the mean over the bags of recall - other detections per scan / 10 after rejection at the
+    configured score threshold."""
+    from socialfg.detection.background import StaticReturnMap, reject_background
+
+    det = make_detector(dataclasses.replace(cfg.detection, checkpoint=str(REAL_CHECKPOINT), use_memory=True,
+                                            memory_alpha=cfg.detection.stationary_memory_alpha))
+    bg = dataclasses.replace(cfg.background, enabled=True)
+    th = cfg.detection.score_threshold
+    raw = {n: annotated_detections(det, a, recording=recs[n]) for n, a in anns.items()}
+    maps = {n: StaticReturnMap.from_scans(recs[n], bg) for n in anns}
+    out = {}
+    for sup in SUPPORT_M:
+        for frac in (SUPPORT_FRACTIONS if sup > 0 else (1.0,)):
+            rule = dataclasses.replace(bg, support_m=sup, support_static_fraction=frac)
+            vals = []
+            for n, a in anns.items():
+                kept = [reject_background(d, maps[n], rule, s) for d, s in zip(raw[n], a.scans)]
+                sc = score_positions(a, [d.pos[d.score >= th] for d in kept])
+                vals.append(sc.recall - sc.other_per_scan / 10.0)
+            out[(sup, frac)] = float(sum(vals) / len(vals))
+            label = f"support {sup} m, fraction {frac}" if sup > 0 else "centre rule"
+            print(f"{label}: {out[(sup, frac)]:.4f}", flush=True)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=Path("results/real_scans"))
     ap.add_argument("--sweep-memory", action="store_true",
                     help="only the training-bag sweep that chose detection.stationary_memory_alpha")
+    ap.add_argument("--sweep-background", action="store_true",
+                    help="only the training-bag sweep that chose background.support_m / support_static_fraction")
     args = ap.parse_args(argv)
     cfg = load_config()
     anns = {n: read_annotated_bag(p) for n, p in real_bag_paths(BAGS).items()}
     recs = recordings(anns)
     if args.sweep_memory:
         memory_sweep(cfg, {n: anns[n] for n in TRAIN_BAGS}, recs)
+        return 0
+    if args.sweep_background:
+        background_sweep(cfg, {n: anns[n] for n in TRAIN_BAGS}, recs)
         return 0
     det_rows = detector_rows(cfg, anns, recs)
     th_rows = threshold_rows(cfg, anns, recs)

@@ -136,8 +136,9 @@ class BackgroundConfig:
     # of its centre; 0 = the centre rule alone (radius_m). Choice: 2026-12-22, see support_static_fraction
     support_static_fraction: float = 0.7  # background when at least this share of its own returns hit static cells
     # (a person beside a chair has returns in free space, the chair's in static cells). Chosen on the training bags
-    # positive_3 / positive_6 by mean(recall - others/10) at threshold 0.5: centre rule 0.766, support 0.2 m with
-    # 0.5 / 0.7 / 0.9 of returns 0.7735 / 0.7765 / 0.7755 (0.15 and 0.25 m level); see docs/tuning.md
+    # positive_3 / positive_6 by mean(recall - others/10) at threshold 0.5 (table_real_scans.py --sweep-background):
+    # centre rule 0.766; support 0.2 m with 0.5 / 0.7 / 0.9 of returns 0.774 / 0.776 / 0.776; 0.15 and 0.25 m at 0.7
+    # 0.776 (0.25 m at 0.5: 0.771); see docs/tuning.md
     confirm_motion_m: float = 0.3  # with the map on, Vanilla-MOT also confirms a track only once it moved this far
     offline: bool = True  # a whole recording: the map from every scan (hindsight); false = only past scans
     no_return_free_m: float = 8.0  # m, a ray without a return counts as seeing free space out to this (0 = sees nothing)

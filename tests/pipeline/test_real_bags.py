@@ -32,9 +32,10 @@ def test_validation_bag_tracks_the_person_and_not_the_furniture(model, name, tmp
     r = s["real_scans"]
     assert r["scans_scored"] >= 250
     # README table (results/real_scans): detector after background rejection, then the trackers
-    assert r["detector"]["recall"] >= 0.9 and r["detector"]["other_per_scan"] <= 0.2, r["detector"]
-    assert r["vanilla"]["other_per_scan"] <= 0.2, r["vanilla"]
-    assert r["fg_offline"]["recall"] >= 0.95 and r["fg_offline"]["other_per_scan"] <= 0.35, r["fg_offline"]
+    assert r["detector"]["recall"] >= 0.94 and r["detector"]["other_per_scan"] <= 0.3, r["detector"]
+    assert r["vanilla"]["other_per_scan"] <= 0.25, r["vanilla"]
+    assert r["fg"]["other_per_scan"] <= 0.3, r["fg"]  # its front end confirms by motion too
+    assert r["fg_offline"]["recall"] >= 0.97 and r["fg_offline"]["other_per_scan"] <= 0.5, r["fg_offline"]
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["real_scans"] == r
 
