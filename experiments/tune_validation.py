@@ -47,6 +47,9 @@ def method_row(summary: dict, methods) -> dict:
                      "recall": round(m[meth]["hidden_recall"], 3),
                      "precision": None if prec is None else round(prec, 3),
                      "virtual": round(m[meth]["n_virtual_mean"], 1)}
+        track = summary.get("tracking", {}).get(meth)
+        if track:  # a tracker's method (fg, fg_offline): its IDF1 against everyone in range
+            row[meth]["idf1"] = round(track["idf1"], 3)
     return row
 
 

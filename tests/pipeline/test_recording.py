@@ -138,3 +138,19 @@ def test_robot_side_ignores_the_ground_truth_in_scans(setting):
             np.testing.assert_array_equal(ta.pos, tb.pos)
     for ha, hb in zip(a.hypotheses, b.hypotheses):
         assert [h.pos.tolist() for h in ha] == [h.pos.tolist() for h in hb]
+
+
+def test_motion_confirmation_reaches_every_tracker_only_with_the_background_map():
+    import dataclasses
+
+    from socialfg.config import Config
+    from socialfg.pipeline.recording import motion_confirmed
+
+    cfg = Config()
+    assert motion_confirmed(cfg) is cfg  # the map off (simulated robots): nothing changes
+    on = dataclasses.replace(cfg, background=dataclasses.replace(cfg.background, enabled=True, confirm_motion_m=0.4))
+    got = motion_confirmed(on)
+    assert got.tracking.confirm_motion_m == 0.4 and got.offline.min_travel_m == 0.4
+    assert got.background == on.background and got.graph == on.graph
+    off = dataclasses.replace(on, background=dataclasses.replace(on.background, confirm_motion_m=0.0))
+    assert motion_confirmed(off) is off

@@ -202,3 +202,35 @@ def test_times_must_strictly_increase():
 def test_offline_config_rejects_bad_values():
     with pytest.raises(InputError):
         OfflineConfig(max_gap_s=-1.0)
+
+
+def test_min_travel_drops_the_post_and_keeps_the_walker_with_its_still_start():
+    """offline.min_travel_m (a recorded bag's motion confirmation, with hindsight): a post detected
+    in every scan is dropped; a person who stands 2 s, then walks, keeps the whole track, the
+    still start included (the online rule cannot confirm those first scans)."""
+    import dataclasses
+
+    n = 96  # 6 s
+    post = np.tile([2.0, 2.0], (n, 1))
+    walker = np.vstack([np.tile([-3.0, -1.0], (32, 1)), _walk([-3.0, -1.0], [1.0, 0.0], n - 32)])
+    steps = _steps([post, walker], [np.ones(n, bool)] * 2, noise_m=0.02, rng=np.random.default_rng(4), shadows=[])
+    cfg = Config()
+    kept = OfflineSmoother(cfg).smooth(steps)
+    assert {_near(kept[k], post[k]) for k in range(n)} - {None}  # without the rule the post is a track
+    moving = dataclasses.replace(cfg.offline, min_travel_m=0.3)
+    out = OfflineSmoother(cfg, moving).smooth(steps)
+    assert all(_near(out[k], post[k]) is None for k in range(n))
+    ids = {_near(out[k], walker[k]) for k in range(n)}
+    assert len(ids) == 1 and None not in ids  # every scan, the still first 2 s included
+
+
+def test_travel_is_the_farthest_detection_from_the_first():
+    from socialfg.pipeline.smoother import travel_m
+    from socialfg.pipeline.smoother_tracklets import Tracklet
+
+    def tr(z):
+        z = np.asarray(z, dtype=np.float64)
+        return Tracklet(np.arange(len(z)), z, np.zeros(4), np.eye(4), np.zeros(4), np.eye(4))
+
+    assert travel_m([tr([[0, 0], [0.1, 0], [0.05, 0.05]]), tr([[0, 0.4], [0.2, 0]])]) == pytest.approx(0.4)
+    assert travel_m([tr([[1.0, 1.0]])]) == 0.0
