@@ -297,6 +297,8 @@ class OfflineConfig:
     lm_max_iter: int = 10  # LM iterations (the Huber detections make it mildly nonlinear)
     occlusion: bool = True  # occlusion factors on undetected states deep in seen-free space (false: +0.01)
     occlusion_sigma_m: float = 0.1  # m, occlusion factor sigma (not tuned)
+    occlusion_max_shift_m: float = 0.3  # m, a track whose occlusion factors move a detected state farther keeps the
+    # solution without them (2 detection sigmas; not tuned: chosen from a real-bag diagnosis, docs/choices.md)
     coast_s: float = 1.0  # s, COASTING after a track's last detection (2: same IDF1, MOTA -0.2; 0 and no precoast: -1.2)
     precoast_s: float = 1.0  # s, ... and before its first (2: -0.1 at sigma 0.1)
     coast_exclusion_m: float = 0.6  # m, coasting stops this close to a detection (0.4: -0.0 in the first design)
@@ -387,7 +389,7 @@ _POSITIVE = {
     "pcf.max_darts", "pcf.train_frame_stride",
     "offline.tracklet_qc", "offline.tracklet_sigma_m", "offline.max_gap_s", "offline.link_qc", "offline.motion_qc",
     "offline.flow_sigma_m", "offline.flow_sigma_mps", "offline.flow_own_weight", "offline.vel_prior_sigma_mps",
-    "offline.occlusion_sigma_m", "offline.min_hits", "offline.link_min_hits",
+    "offline.occlusion_sigma_m", "offline.occlusion_max_shift_m", "offline.min_hits", "offline.link_min_hits",
 }
 # Fractions, probabilities and blend weights: in [0, 1].
 _UNIT_INTERVAL = {

@@ -140,7 +140,7 @@ class OfflineSmoother:
         sm = smooth_spans(spans, times, graph=self.cfg.graph, qc=o.motion_qc, vel_prior_sigma=o.vel_prior_sigma_mps,
                           max_iter=o.lm_max_iter, occlusion=view.surface if o.occlusion else None,
                           depth=view.depth, free_tol_m=o.free_tol_m, occlusion_sigma_m=o.occlusion_sigma_m,
-                          flow_sigma=o.flow_prior_sigma_mps)
+                          flow_sigma=o.flow_prior_sigma_mps, occlusion_max_shift_m=o.occlusion_max_shift_m)
         return assemble(times, spans, sm)
 
 

@@ -14,7 +14,12 @@ Per track (a *span*: every step from its first to its last state, detected or no
 5. where an undetected state of the solution of 1-4 lies more than ``free_tol_m`` deep in space its
    scan saw free, the occlusion factor of :mod:`socialfg.factors.occlusion`
    (:class:`TolerantSurface`) on every undetected state of that track deeper than half that:
-   a person who was not detected stood where the LiDAR could not see.
+   a person who was not detected stood where the LiDAR could not see. Choice: the factors are
+   evidence about the undetected states only; if honouring them moves one of the track's detected
+   states more than ``occlusion_max_shift_m`` from the solution of 1-4, the free space they read
+   contradicts the person's own detections (a missed return on the person: real scanners drop
+   out on legs, and a ray without a return counts as seen free), so the track keeps the solution
+   of 1-4.
 
 Steps 1-4 are all built-in factors, so every track is solved at once in one graph by gtsam's own
 Levenberg-Marquardt (C++); the tracks that need step 4 are re-solved one graph each by the Python
@@ -138,7 +143,8 @@ def _read(i: int, span: Span, values: gtsam.Values, marginals: gtsam.Marginals |
 def smooth_spans(spans: Sequence[Span], times: NDArray, *, graph: GraphConfig, qc: float, vel_prior_sigma: float,
                  max_iter: int, occlusion: Callable[[int], OcclusionSurface | None] | None = None,
                  depth: Callable[[int, NDArray], NDArray] | None = None, free_tol_m: float = 0.25,
-                 occlusion_sigma_m: float = 0.1, covariance: bool = True, flow_sigma: float = 0.0) -> list[Smoothed]:
+                 occlusion_sigma_m: float = 0.1, covariance: bool = True, flow_sigma: float = 0.0,
+                 occlusion_max_shift_m: float = np.inf) -> list[Smoothed]:
     """Smooth every span (module docstring).
 
     Args:
@@ -157,6 +163,8 @@ def smooth_spans(spans: Sequence[Span], times: NDArray, *, graph: GraphConfig, q
         occlusion_sigma_m: the occlusion factor's sigma, metres.
         covariance: compute the marginal covariances (False: zeros, for tuning runs).
         flow_sigma: sigma of the flow velocity priors, m/s (0: none).
+        occlusion_max_shift_m: a track whose occlusion factors move one of its detected states
+            farther than this keeps the solution without them (module docstring, step 5).
     Returns:
         One :class:`Smoothed` per span, in order.
     Raises:
@@ -174,7 +182,8 @@ def smooth_spans(spans: Sequence[Span], times: NDArray, *, graph: GraphConfig, q
         for i, sp in enumerate(spans):
             out[i] = _with_occlusion(i, sp, times, values, graph=graph, qc=qc, vel_prior_sigma=vel_prior_sigma,
                                      max_iter=max_iter, occlusion=occlusion, depth=depth, tol_m=free_tol_m,
-                                     sigma_m=occlusion_sigma_m, covariance=covariance, flow_sigma=flow_sigma)
+                                     sigma_m=occlusion_sigma_m, covariance=covariance, flow_sigma=flow_sigma,
+                                     max_shift_m=occlusion_max_shift_m)
     if any(o is None for o in out):
         marginals = _marginals(g, values) if covariance else None
         for i, sp in enumerate(spans):
@@ -203,10 +212,11 @@ class TolerantSurface:
 def _with_occlusion(i: int, span: Span, times: NDArray, values: gtsam.Values, *, graph: GraphConfig, qc: float,
                     vel_prior_sigma: float, max_iter: int, occlusion: Callable[[int], OcclusionSurface | None],
                     depth: Callable[[int, NDArray], NDArray], tol_m: float, sigma_m: float, covariance: bool,
-                    flow_sigma: float) -> Smoothed | None:
+                    flow_sigma: float, max_shift_m: float = np.inf) -> Smoothed | None:
     """Re-solve span ``i`` with occlusion factors if one of its undetected states stands more than
     ``tol_m`` deep in seen-free space at the joint solution ``values``; the factors go on every
-    undetected state deeper than ``tol_m / 2``. None when no state is that deep (keep the joint one)."""
+    undetected state deeper than ``tol_m / 2``. None (keep the joint solution) when no state is
+    that deep, or when the re-solve moves a detected state farther than ``max_shift_m``."""
     free = np.flatnonzero(~np.isfinite(span.z[:, 0]))
     if len(free) == 0:
         return None
@@ -231,4 +241,9 @@ def _with_occlusion(i: int, span: Span, times: NDArray, values: gtsam.Values, *,
         res = levenberg_marquardt(g, init, cfg=lm).values
     except ConvergenceError:
         return None
+    seen = np.flatnonzero(np.isfinite(span.z[:, 0]))
+    if len(seen) and np.isfinite(max_shift_m):
+        shift = [np.linalg.norm(res.atPoint2(keys(i, int(k))[0]) - values.atPoint2(keys(i, int(k))[0])) for k in seen]
+        if max(shift) > max_shift_m:
+            return None
     return _read(i, span, res, _marginals(g, res) if covariance else None)

@@ -234,3 +234,31 @@ def test_travel_is_the_farthest_detection_from_the_first():
 
     assert travel_m([tr([[0, 0], [0.1, 0], [0.05, 0.05]]), tr([[0, 0.4], [0.2, 0]])]) == pytest.approx(0.4)
     assert travel_m([tr([[1.0, 1.0]])]) == 0.0
+
+
+def test_occlusion_factors_that_drag_detections_are_dropped():
+    """A walker detected at y = 0.3 but for three scans in the middle, where the scan (a missed
+    return: a dropout on the person) says the whole space down to y = -1.2 is free. The occlusion
+    factors alone pull the undetected states out of that space and drag the detected ones 0.7 m
+    off their detections (the fault found on the real bag positive_6); with the shift bound the
+    track keeps the solution without them, on its detections."""
+    from socialfg.pipeline.smoother_spans import Visibility
+
+    n = 30
+    times = np.arange(n) * 0.133
+    line = np.c_[5.0 - 0.9 * times, np.full(n, 0.3)]
+    z = line.copy()
+    z[[14, 15, 16]] = np.nan
+    init = np.c_[line, np.tile([-0.9, 0.0], (n, 1))]
+    view = Visibility([_blind([(-8.0, 8.0, -8.0, -1.2)])] * n)
+
+    def solve(occlusion: bool, max_shift: float) -> np.ndarray:
+        return smooth_spans([Span(0, z, init)], times, graph=GraphConfig(), qc=0.02, vel_prior_sigma=2.0,
+                            max_iter=10, occlusion=view.surface if occlusion else None, depth=view.depth,
+                            occlusion_max_shift_m=max_shift)[0].pos
+
+    seen = np.isfinite(z[:, 0])
+    unbounded = solve(True, np.inf)
+    assert np.abs(unbounded[seen, 1] - 0.3).max() > 0.5  # the defect the bound guards against
+    np.testing.assert_allclose(solve(True, 0.3), solve(False, np.inf), atol=1e-9)
+    np.testing.assert_allclose(solve(True, 0.3)[:, 1], 0.3, atol=1e-6)
