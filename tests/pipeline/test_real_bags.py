@@ -58,3 +58,20 @@ def test_annotations_only_score(model, tmp_path):
     assert len(ta["track_id"]) > 50
     for k in ta:
         np.testing.assert_array_equal(np.asarray(ta[k]), np.asarray(tb[k]), err_msg=k)
+
+
+def test_occlusion_factors_do_not_drag_the_person_off_a_dropout(model, tmp_path):
+    """Training bag positive_6: in one scan the person's legs return nothing, so their place reads
+    as seen free; without the shift bound the smoother's occlusion factors dragged the track 0.8 m
+    off its own detections and lost the person for 10 scans (recall 0.947, docs/choices.md)."""
+    from dataclasses import replace
+
+    cfg = load_config()
+    unbounded = replace(cfg, offline=replace(cfg.offline, occlusion_max_shift_m=1e9))
+    kw = dict(scan_topic=FULL_BAG_TOPIC["positive_6"], model=model, animation="none",
+              annotations=BAGS / "positive_6_extracted.bag")
+    on = api.smooth_bag(BAGS / "positive_6.bag", cfg=cfg, out=tmp_path / "on", **kw)["real_scans"]
+    off = api.smooth_bag(BAGS / "positive_6.bag", cfg=unbounded, out=tmp_path / "off", **kw)["real_scans"]
+    assert on["fg_offline"]["recall"] >= 0.99, on["fg_offline"]
+    assert off["fg_offline"]["recall"] < 0.97, off["fg_offline"]  # the fault the bound removes
+    assert on["detector"] == off["detector"]  # only the smoother differs
