@@ -93,6 +93,14 @@ def _returns(scan: Scan) -> BoolArray:
         return np.isfinite(r) & (r > 0.0)
 
 
+def _return_points(scan: Scan) -> tuple[BoolArray, FloatArray]:
+    """(R,) rays with a return (:func:`_returns`) and their (R', 2) world-frame end points."""
+    ok = _returns(scan)
+    ang = scan.angles[ok] + scan.pose[2]
+    r = scan.ranges[ok]
+    return ok, np.stack([scan.pose[0] + r * np.cos(ang), scan.pose[1] + r * np.sin(ang)], axis=1)
+
+
 def _fan(scan: Scan, lo: IntArray, hi: IntArray, cell_m: float) -> _Fan:
     """Nearest ray and range of every cell centre in the window ``[lo, hi)`` (global indices)."""
     a = scan.angles
@@ -264,11 +272,8 @@ def static_points(scan: Scan, static_map: StaticReturnMap, *, radius_m: float = 
     Rays without a return are False. A detector can drop these returns before segmenting.
     """
     out = np.zeros(len(scan.ranges), dtype=bool)
-    ok = _returns(scan)
+    ok, pts = _return_points(scan)
     if ok.any():
-        ang = scan.angles[ok] + scan.pose[2]
-        r = scan.ranges[ok]
-        pts = np.stack([scan.pose[0] + r * np.cos(ang), scan.pose[1] + r * np.sin(ang)], axis=1)
         out[ok] = static_map.near_static(pts, radius_m) if radius_m > 0 else static_map.static_mask_of(pts)
     return out
 
@@ -289,12 +294,9 @@ def own_returns_static(scan: Scan, static_map: StaticReturnMap, pos: FloatArray,
     p = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
     share = np.zeros(len(p))
     count = np.zeros(len(p), dtype=np.int64)
-    ok = _returns(scan)
+    ok, pts = _return_points(scan)
     if not (len(p) and ok.any()):
         return share, count
-    ang = scan.angles[ok] + scan.pose[2]
-    r = scan.ranges[ok]
-    pts = np.stack([scan.pose[0] + r * np.cos(ang), scan.pose[1] + r * np.sin(ang)], axis=1)
     # A return counts as static when a static cell lies within one cell side of it: a surface's returns
     # jitter across cell edges by range noise, and the row of cells behind the surface is the one that
     # turns static (the rows in front are seen through between hits).

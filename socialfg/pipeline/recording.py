@@ -32,6 +32,7 @@ from socialfg.pipeline.robot import (
     ScanInput,
     belief_from_history,
     history_len,
+    motion_confirmed,
     tracks_as_detections,
 )
 from socialfg.types import (
@@ -137,19 +138,6 @@ def imputed_indices(t: NDArray, *, cfg: Config) -> NDArray:
             out.append(i)
             next_t = ti + cfg.smoothing.impute_period_s
     return np.asarray(out, dtype=np.int64)
-
-
-def motion_confirmed(cfg: Config) -> Config:
-    """With the background map on (a recorded bag: furniture), every tracker confirms by motion:
-    Vanilla-MOT and the fg tracker's front end need ``background.confirm_motion_m`` of travel
-    before a track is confirmed (``tracking.confirm_motion_m``), and the offline smoother drops
-    tracks that never travel that far (``offline.min_travel_m``). Off, ``cfg`` unchanged."""
-    bg = cfg.background
-    if not bg.enabled or bg.confirm_motion_m <= 0:
-        return cfg
-    return replace(cfg, tracking=replace(cfg.tracking, confirm_motion_m=max(cfg.tracking.confirm_motion_m,
-                                                                            bg.confirm_motion_m)),
-                   offline=replace(cfg.offline, min_travel_m=max(cfg.offline.min_travel_m, bg.confirm_motion_m)))
 
 
 def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng: np.random.Generator,

@@ -108,6 +108,19 @@ def belief_from_history(history: deque | list, *, cfg: Config) -> Belief:
     return Belief(now, list(history), tie, strong)
 
 
+def motion_confirmed(cfg: Config) -> Config:
+    """With the background map on (a recorded bag: furniture), every tracker confirms by motion:
+    Vanilla-MOT and the fg tracker's front end need ``background.confirm_motion_m`` of travel
+    before a track is confirmed (``tracking.confirm_motion_m``), and the offline smoother drops
+    tracks that never travel that far (``offline.min_travel_m``). Off, ``cfg`` unchanged."""
+    bg = cfg.background
+    if not bg.enabled or bg.confirm_motion_m <= 0:
+        return cfg
+    return replace(cfg, tracking=replace(cfg.tracking, confirm_motion_m=max(cfg.tracking.confirm_motion_m,
+                                                                            bg.confirm_motion_m)),
+                   offline=replace(cfg.offline, min_travel_m=max(cfg.offline.min_travel_m, bg.confirm_motion_m)))
+
+
 @dataclass(frozen=True, slots=True)
 class ScanInput:
     """What an offline smoother needs of one scan: its time, thresholded detections, blind grid."""
@@ -144,9 +157,7 @@ class RobotPipeline:
         bg = cfg.background
         self.background = (background or StaticReturnMap(bg)) if bg.enabled and not self.oracle else None
         self.background_online = self.background is not None and background is None
-        tracking = cfg.tracking
-        if self.background is not None and bg.confirm_motion_m > tracking.confirm_motion_m:
-            tracking = replace(tracking, confirm_motion_m=bg.confirm_motion_m)
+        tracking = motion_confirmed(cfg).tracking if self.background is not None else cfg.tracking
         self.tracker = None if self.oracle else VanillaMOT(tracking)
         self.extra = {} if self.oracle or not trackers else dict(trackers)
         self.mapper = BlindSpotMapper(cfg=cfg.sensing)
