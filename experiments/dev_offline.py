@@ -109,23 +109,30 @@ def _by_frame(rows: np.ndarray, n: int) -> list[np.ndarray]:
     return np.split(rows, np.searchsorted(idx, np.arange(1, n)))
 
 
-def load_run(path: Path, *, threshold: float) -> dict:
-    """One cached robot run: the smoother's inputs and what scoring needs."""
+def _as_detections(t: float, det: np.ndarray) -> Detections:
+    m = len(det)
+    return Detections(t, det[:, 1:3], np.zeros((m, 2)), np.broadcast_to(np.eye(2) * 0.0225, (m, 2, 2)), det[:, 3],
+                      np.full(m, -1))
+
+
+def load_run(path: Path, *, threshold: float, weak_score: float = 1.0) -> dict:
+    """One cached robot run: the smoother's inputs (detections at or above ``threshold``, weak ones
+    in [``weak_score``, ``threshold``)) and what scoring needs."""
     z = np.load(path)
     n = len(z["t"])
     shape = tuple(int(s) for s in z["shape"])
     cpm = float(z["cells_per_m"])
     steps = []
-    for f, det in enumerate(_by_frame(z["det"], n)):
-        det = det[det[:, 3] >= threshold]
-        m = len(det)
+    for f, raw in enumerate(_by_frame(z["det"], n)):
+        det = raw[raw[:, 3] >= threshold]
+        weak = raw[(raw[:, 3] >= weak_score) & (raw[:, 3] < threshold)]
         grid = GridSpec(z["origin"][f], cpm, shape)
         size = shape[0] * shape[1]
         unseen = np.unpackbits(z["unseen"][f])[:size].reshape(shape).astype(np.float64)
         free = np.unpackbits(z["free"][f])[:size].reshape(shape).astype(bool)
-        d = Detections(float(z["t"][f]), det[:, 1:3], np.zeros((m, 2)), np.broadcast_to(np.eye(2) * 0.0225, (m, 2, 2)),
-                       det[:, 3], np.full(m, -1))
-        steps.append(SmootherInput(float(z["t"][f]), d, BlindSpotGrid(grid, unseen, free)))
+        t = float(z["t"][f])
+        steps.append(SmootherInput(t, _as_detections(t, det), BlindSpotGrid(grid, unseen, free),
+                                   _as_detections(t, weak)))
     return {"steps": steps, "robot_pos": z["robot_pos"], "fg": _by_frame(z["fg"], n), "van": _by_frame(z["van"], n),
             "gt": _by_frame(z["gt"], n), "name": path.stem}
 
@@ -271,7 +278,7 @@ def score(args, cfg) -> dict:
         ms = []
         ceiling = np.zeros(3, np.int64)
         for r, path in enumerate(sorted((Path(args.cache) / args.split).glob(f"{name}_robot*.npz"))):
-            run = load_run(path, threshold=cfg.detection.score_threshold)
+            run = load_run(path, threshold=cfg.detection.score_threshold, weak_score=offline.weak_score)
             smoother = OfflineSmoother(cfg, offline, surfaces)
             t0 = time.process_time()  # CPU time: the machine is shared, wall time is not ours
             out = smoother.smooth(run["steps"])

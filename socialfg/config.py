@@ -142,6 +142,9 @@ class BackgroundConfig:
     confirm_motion_m: float = 0.3  # with the map on, Vanilla-MOT also confirms a track only once it moved this far
     offline: bool = True  # a whole recording: the map from every scan (hindsight); false = only past scans
     no_return_free_m: float = 8.0  # m, a ray without a return counts as seeing free space out to this (0 = sees nothing)
+    weak_detections: bool = False  # with the map on, the offline smoother is still fed weak detections (offline.weak_score)
+    # (training bags, mean recall - others/10 of fg_offline: 0.770 without, 0.751 with weak_score 0.1: real clutter
+    # scores in the weak band beside the person)
 
 
 @dataclass(frozen=True)
@@ -269,6 +272,9 @@ class OfflineConfig:
     tracklet_max_miss_s: float = 0.3  # s, first pass: short, pure tracklets to measure the flow from (not tuned)
     tracklet_max_in_view_s: float = 0.5  # s, ends after this long predicted in seen-free space (0.25: -1.0, 1: -0.2)
     init_vel_std_mps: float = 1.0  # m/s, velocity std of a new tracklet (a walking speed; not tuned)
+    weak_score: float = 0.1  # detections scoring in [weak_score, detection.score_threshold) may extend a tracklet,
+    # never start one (pipeline.smoother_tracklets.extend_with_weak); at or above the threshold: none
+    weak_min_hits: int = 1  # ... and only a tracklet with at least this many detections above the threshold
     flow_passes: int = 2  # passes after the first, coasting with the previous pass's flow (0: -6.8; 1: -0.4 at sigma 0.1)
     flow_max_miss_s: float = 2.0  # s, max_miss of those passes (3: -0.45 at sigma 0.15)
     # crowd flow (relink.CrowdFlow)
@@ -390,6 +396,7 @@ _POSITIVE = {
     "offline.tracklet_qc", "offline.tracklet_sigma_m", "offline.max_gap_s", "offline.link_qc", "offline.motion_qc",
     "offline.flow_sigma_m", "offline.flow_sigma_mps", "offline.flow_own_weight", "offline.vel_prior_sigma_mps",
     "offline.occlusion_sigma_m", "offline.occlusion_max_shift_m", "offline.min_hits", "offline.link_min_hits",
+    "offline.weak_min_hits",
 }
 # Fractions, probabilities and blend weights: in [0, 1].
 _UNIT_INTERVAL = {
@@ -397,7 +404,7 @@ _UNIT_INTERVAL = {
     "detection.memory_alpha", "detection.stationary_memory_alpha", "detection.train_dropout_prob",
     "detection.train_follow_fraction",
     "background.static_ratio", "background.support_static_fraction", "ties.min_presence", "imputation.eps_s",
-    "imputation.draw_min_q",
+    "imputation.draw_min_q", "offline.weak_score",
 }
 _AT_LEAST = {"pcf.relax_factor": 1.0}  # the tolerance is multiplied by it: below 1 would tighten it
 _AT_MOST = {

@@ -30,6 +30,7 @@ from socialfg.pipeline.robot import (
     PerceivedFrame,
     RobotPipeline,
     ScanInput,
+    background_rules,
     belief_from_history,
     history_len,
     motion_confirmed,
@@ -162,7 +163,7 @@ def run_recording(scans: Sequence[Scan], model: SocialModel, *, cfg: Config, rng
         raise InputError(f"{source}: the oracle detector reads ground truth; a recording has none "
                          "(use --detector learned or geometric)")
     t = check_times(scans, source)
-    cfg = motion_confirmed(cfg)
+    cfg = background_rules(cfg)
     hist = history_len(cfg, scan_period_s(t))
     surfaces = TieSurfaces.from_model(model.ties)
     background = None
@@ -221,7 +222,7 @@ def smooth_offline(inputs: Sequence[ScanInput], *, cfg: Config, surfaces, progre
     from socialfg.pipeline.smoother import OfflineSmoother, SmootherInput
 
     t0 = time.perf_counter()
-    steps = [SmootherInput(s.t, s.detections, s.blind) for s in inputs]
+    steps = [SmootherInput(s.t, s.detections, s.blind, s.weak) for s in inputs]
     out = OfflineSmoother(cfg, cfg.offline, surfaces).smooth(steps, progress=progress("smoother", len(steps)))
     if timing is not None:
         timing["smoother"] = [1e3 * (time.perf_counter() - t0) / max(1, len(steps))]

@@ -96,6 +96,17 @@ def above_threshold(det: Detections, threshold: float) -> Detections:
     keep = det.score >= threshold
     if np.all(keep):
         return det
+    return _subset(det, keep)
+
+
+def score_band(det: Detections, low: float, high: float) -> Detections | None:
+    """The detections scoring in [``low``, ``high``) (the offline smoother's weak ones); None if ``low >= high``."""
+    if low >= high:
+        return None
+    return _subset(det, (det.score >= low) & (det.score < high))
+
+
+def _subset(det: Detections, keep: NDArray) -> Detections:
     return Detections(det.t, det.pos[keep], det.vel[keep], det.cov[keep], det.score[keep], det.track_id[keep])
 
 
@@ -121,13 +132,26 @@ def motion_confirmed(cfg: Config) -> Config:
                    offline=replace(cfg.offline, min_travel_m=max(cfg.offline.min_travel_m, bg.confirm_motion_m)))
 
 
+def background_rules(cfg: Config) -> Config:
+    """A recorded bag's rules (the background map on): :func:`motion_confirmed`, and no weak
+    detections for the offline smoother unless ``background.weak_detections`` (on real clutter they
+    cost more than they bring; docs/choices.md). Off, ``cfg`` unchanged."""
+    cfg = motion_confirmed(cfg)
+    bg = cfg.background
+    if not bg.enabled or bg.weak_detections:
+        return cfg
+    return replace(cfg, offline=replace(cfg.offline, weak_score=1.0))
+
+
 @dataclass(frozen=True, slots=True)
 class ScanInput:
-    """What an offline smoother needs of one scan: its time, thresholded detections, blind grid."""
+    """What an offline smoother needs of one scan: its time, thresholded detections, blind grid, and
+    the weak detections (scored in [``offline.weak_score``, the threshold)); None when that band is empty."""
 
     t: float
     detections: Detections
     blind: BlindSpotGrid | None
+    weak: Detections | None = None
 
 
 class RobotPipeline:
@@ -206,7 +230,8 @@ class RobotPipeline:
             t3 = time.perf_counter()
         self.last_raw = raw
         if self.record and kept is not None:
-            self.inputs.append(ScanInput(t, kept, blind))
+            weak = score_band(raw, cfg.offline.weak_score, cfg.detection.score_threshold)
+            self.inputs.append(ScanInput(t, kept, blind, weak))
         extra_ms: dict[str, float] = {}
         self.last_tracks = {"vanilla": believed}
         for name, trk in self.extra.items():

@@ -8,7 +8,10 @@ have been somewhere in between. :class:`OfflineSmoother` uses the whole recordin
    assignment cut the detections into tracklets; the later passes let a coasting tracklet move
    with the crowd flow of the previous pass (:class:`~socialfg.pipeline.relink.CrowdFlow`, the
    future included) for up to ``flow_max_miss_s``; each tracklet gets its smoothed state at both
-   ends (forward and backward filters);
+   ends (forward and backward filters). A live tracklet that no detection matched may take a *weak*
+   detection (scored in [``weak_score``, the threshold), farther than ``coast_exclusion_m`` from
+   every detection: :func:`weak_detections`, :func:`~.smoother_tracklets.extend_with_weak`); a weak
+   detection never starts a tracklet;
 2. **re-linking** (:mod:`.relink`): tracklet ends are joined to later tracklet starts by one
    assignment, scored by where the crowd flow carries the first end and by the scans that saw
    free the space the bridge would cross; chains with fewer than ``min_hits`` detections are
@@ -59,11 +62,14 @@ class SmootherInput:
         detections: the detector's output above the score threshold (world frame).
         blind: the scan's blind-spot grid (``seen_free`` cells: a person there would have been
             seen); None when unknown (no visibility reasoning at that step).
+        weak: the detector's output scored below the threshold; those at or above
+            ``offline.weak_score`` may extend a tracklet, never start one; None: none.
     """
 
     t: float
     detections: Detections
     blind: BlindSpotGrid | None
+    weak: Detections | None = None
 
 
 class OfflineSmoother:
@@ -104,6 +110,7 @@ class OfflineSmoother:
             return []
         o = self.offline
         dets = [np.asarray(s.detections.pos, dtype=np.float64).reshape(-1, 2) for s in steps]
+        weak = [weak_detections(s, z, min_score=o.weak_score, exclusion_m=o.coast_exclusion_m) for s, z in zip(steps, dets)]
         view = Visibility([s.blind for s in steps], self.cfg.sensing.range_max_m)
         # 1. tracklets: a short first pass, then passes coasting with the previous pass's crowd flow
         tracklets: list = []
@@ -116,7 +123,7 @@ class OfflineSmoother:
                                         init_vel_std=o.init_vel_std_mps, gate_chi2=o.tracklet_gate_chi2,
                                         max_miss_s=o.flow_max_miss_s if n else o.tracklet_max_miss_s,
                                         max_miss_in_view_s=o.tracklet_max_in_view_s, seen_free=view.seen_free,
-                                        flow=coasting)
+                                        flow=coasting, weak=weak, weak_min_hits=o.weak_min_hits)
             if n == 0 and progress is not None:
                 for _ in steps:
                     progress(1)
@@ -142,6 +149,22 @@ class OfflineSmoother:
                           depth=view.depth, free_tol_m=o.free_tol_m, occlusion_sigma_m=o.occlusion_sigma_m,
                           flow_sigma=o.flow_prior_sigma_mps, occlusion_max_shift_m=o.occlusion_max_shift_m)
         return assemble(times, spans, sm)
+
+
+def weak_detections(step: SmootherInput, strong: NDArray, *, min_score: float, exclusion_m: float) -> NDArray:
+    """The weak detections (W, 2) one scan offers stage 1: scored at least ``min_score`` and farther
+    than ``exclusion_m`` from every detection above the threshold.
+
+    Choice: a weak peak that close to a detected person is that person's other leg or a ghost of
+    them (the learned detector's NMS is 0.3 m), so feeding it to a tracklet that lost its own person
+    would put a second track on the detected one; the same radius stops a coasting track
+    (``coast_exclusion_m``)."""
+    if step.weak is None or len(step.weak.pos) == 0:
+        return np.zeros((0, 2))
+    w = np.asarray(step.weak.pos, dtype=np.float64).reshape(-1, 2)[np.asarray(step.weak.score) >= min_score]
+    if len(w) and len(strong) and exclusion_m > 0:
+        w = w[np.min(np.linalg.norm(w[:, None] - strong[None], axis=-1), axis=1) > exclusion_m]
+    return w
 
 
 def travel_m(chain: Sequence) -> float:

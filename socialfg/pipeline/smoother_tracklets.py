@@ -98,7 +98,8 @@ def assign(pred: NDArray, s: NDArray, z: NDArray, *, gate_chi2: float) -> tuple[
 def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float, sigma_z: float,
                     init_vel_std: float, gate_chi2: float, max_miss_s: float, max_miss_in_view_s: float = np.inf,
                     seen_free: Callable[[int, NDArray], NDArray] | None = None,
-                    flow: Callable[[int, NDArray, NDArray], NDArray] | None = None) -> list[Tracklet]:
+                    flow: Callable[[int, NDArray, NDArray], NDArray] | None = None,
+                    weak: Sequence[NDArray] | None = None, weak_min_hits: int = 1) -> list[Tracklet]:
     """The forward pass (module docstring).
 
     Args:
@@ -115,6 +116,11 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             None: rule (b) off.
         flow: ``flow(k, pos (n, 2), vel (n, 2))`` -> (n, 2) the velocity a coasting tracklet takes on
             at step ``k`` (the crowd's flow, from a first pass); None: constant velocity.
+        weak: T arrays (W_k, 2) of weak detections (scored below the threshold): after the
+            detections are assigned, a live tracklet left unmatched may take one of them
+            (:func:`extend_with_weak`); a weak detection never starts a tracklet. None: none.
+        weak_min_hits: ... only a tracklet with at least this many (non-weak) detections (ByteTrack's
+            second association is for established tracks: a clutter tracklet is not fed weak ones).
     Returns:
         The tracklets, in order of birth, with ``start``/``start_cov`` still unset (zeros; see
         :func:`backward_start_states`).
@@ -124,7 +130,8 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
     owner = np.zeros(0, np.int64)  # tracklet index of each live filter
     last_t = np.zeros(0)
     in_view = np.zeros(0)  # unmatched seconds spent predicted in seen-free space
-    members: list[list[tuple[int, int]]] = []
+    strong_hits = np.zeros(0, np.int64)  # detections above the threshold so far, per live filter
+    members: list[list[tuple[int, NDArray]]] = []
     end_x: list[NDArray] = []
     end_p: list[NDArray] = []
     for k, (t, z) in enumerate(zip(times, detections)):
@@ -140,31 +147,66 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             x[i], p[i], _, _ = update(x[i], p[i], z[j], r)
             last_t[i] = t
             in_view[i] = 0.0
-            for a, b, xi, pi in zip(owner[i].tolist(), j.tolist(), x[i], p[i]):
-                members[a].append((k, b))
+            strong_hits[i] += 1
+            for a, zj, xi, pi in zip(owner[i].tolist(), z[j], x[i], p[i]):
+                members[a].append((k, zj))
                 end_x[a], end_p[a] = xi.copy(), pi.copy()
+        fed = free_t[strong_hits[free_t] >= weak_min_hits]
+        if weak is not None and len(fed) and len(weak[k]):
+            got, zw = extend_with_weak(x, p, fed, weak[k], r, gate_chi2=gate_chi2)
+            last_t[got] = t
+            in_view[got] = 0.0
+            for a, zj, xi, pi in zip(owner[got].tolist(), zw, x[got], p[got]):
+                members[a].append((k, zj))
+                end_x[a], end_p[a] = xi.copy(), pi.copy()
+            free_t = np.setdiff1d(free_t, got)
         alive = np.ones(len(x), bool)
         alive[free_t] = t - last_t[free_t] <= max_miss_s + 1e-9
         if seen_free is not None and k and len(free_t):
             in_view[free_t] += np.where(seen_free(k, x[free_t, :2]), t - times[k - 1], 0.0)
             alive[free_t] &= in_view[free_t] <= max_miss_in_view_s + 1e-9
         x, p, owner, last_t, in_view = x[alive], p[alive], owner[alive], last_t[alive], in_view[alive]
+        strong_hits = strong_hits[alive]
         if len(free_d):
             xb, pb = _prior(z[free_d], sigma_z, init_vel_std)
             first = len(members)
-            members.extend([[(k, int(j))] for j in free_d])
+            members.extend([[(k, z[j])] for j in free_d.tolist()])
             end_x.extend(xb)
             end_p.extend(pb)
             x, p = np.concatenate([x, xb]), np.concatenate([p, pb])
             owner = np.concatenate([owner, np.arange(first, first + len(free_d))])
             last_t = np.concatenate([last_t, np.full(len(free_d), t)])
             in_view = np.concatenate([in_view, np.zeros(len(free_d))])
+            strong_hits = np.concatenate([strong_hits, np.ones(len(free_d), np.int64)])
     out = []
     for m, xe, pe in zip(members, end_x, end_p):
         steps = np.array([s for s, _ in m], dtype=np.int64)
-        zz = np.array([detections[s][j] for s, j in m], dtype=np.float64).reshape(-1, 2)
+        zz = np.array([zj for _, zj in m], dtype=np.float64).reshape(-1, 2)
         out.append(Tracklet(steps, zz, np.zeros(4), np.zeros((4, 4)), xe, pe))
     return out
+
+
+def extend_with_weak(x: NDArray, p: NDArray, free_t: NDArray, weak: NDArray, r: NDArray, *, gate_chi2: float
+                     ) -> tuple[NDArray, NDArray]:
+    """The second association of one scan: live filters ``free_t`` that no detection matched take
+    weak detections (``weak`` (W, 2), scored below the threshold) by the same gated assignment, and
+    are updated with them (``x``, ``p`` in place).
+
+    Choice (after ByteTrack, Zhang et al., ECCV 2022, which associates low-score boxes to the tracks
+    the high-score ones left unmatched): a person half hidden behind another scores low in the scan
+    where they are least visible; near a tracklet's prediction such a detection is far more likely
+    that person than clutter, and away from every tracklet it is dropped, so it adds detections to
+    tracks without adding tracks.
+
+    Returns:
+        The filters updated (indices into ``x``) and the weak detections (n, 2) they took.
+    """
+    pairs, _, _ = assign(x[free_t, :2], p[free_t, :2, :2] + r, weak, gate_chi2=gate_chi2)
+    got = free_t[pairs[:, 0]]
+    zw = weak[pairs[:, 1]]
+    if len(got):
+        x[got], p[got], _, _ = update(x[got], p[got], zw, r)
+    return got, zw
 
 
 def backward_start_states(tracklets: list[Tracklet], times: NDArray, *, qc: float, sigma_z: float,

@@ -154,3 +154,19 @@ def test_motion_confirmation_reaches_every_tracker_only_with_the_background_map(
     assert got.background == on.background and got.graph == on.graph
     off = dataclasses.replace(on, background=dataclasses.replace(on.background, confirm_motion_m=0.0))
     assert motion_confirmed(off) is off
+
+
+def test_a_recorded_bag_feeds_the_smoother_no_weak_detections_unless_asked():
+    import dataclasses
+
+    from socialfg.config import Config
+    from socialfg.pipeline.robot import background_rules
+
+    cfg = Config()
+    assert background_rules(cfg) is cfg and cfg.offline.weak_score < cfg.detection.score_threshold
+    on = dataclasses.replace(cfg, background=dataclasses.replace(cfg.background, enabled=True))
+    got = background_rules(on)
+    assert got.offline.weak_score >= got.detection.score_threshold  # the weak band is empty
+    assert got.offline.min_travel_m == on.background.confirm_motion_m  # motion confirmation as before
+    asked = dataclasses.replace(on, background=dataclasses.replace(on.background, weak_detections=True))
+    assert background_rules(asked).offline.weak_score == cfg.offline.weak_score

@@ -262,3 +262,68 @@ def test_occlusion_factors_that_drag_detections_are_dropped():
     assert np.abs(unbounded[seen, 1] - 0.3).max() > 0.5  # the defect the bound guards against
     np.testing.assert_allclose(solve(True, 0.3), solve(False, np.inf), atol=1e-9)
     np.testing.assert_allclose(solve(True, 0.3)[:, 1], 0.3, atol=1e-6)
+
+
+def _dets(t: float, z: np.ndarray, score: float) -> Detections:
+    z = np.asarray(z, dtype=np.float64).reshape(-1, 2)
+    m = len(z)
+    return Detections(t, z, np.zeros((m, 2)), np.broadcast_to(np.eye(2) * 0.01, (m, 2, 2)), np.full(m, score),
+                      np.full(m, -1))
+
+
+@pytest.mark.parametrize("weak_score", [0.2, 1.0], ids=["weak_on", "weak_off"])
+def test_weak_detections_extend_a_track_and_never_start_one(weak_score):
+    """A walker whose detections score 0.3 (below the 0.5 threshold) for 1.5 s mid-recording, and a
+    post 3 m away scoring 0.3 in every scan. With weak detections on, the walker's track takes its
+    weak detections (CONFIRMED on them, one identity), and the post, near no track, never becomes
+    one; off, the stretch is only bridged."""
+    n = 96  # 6 s
+    true = _walk([-3.0, 0.0], [1.0, 0.0], n)
+    post = np.array([0.0, 3.0])
+    t = np.arange(n) * DT
+    faint = (t >= 2.0) & (t < 3.5)
+    rng = np.random.default_rng(3)
+    blind = _blind([(-8.0, 8.0, -8.0, 8.0)])  # nothing seen free: no visibility rule interferes
+    steps = []
+    for k in range(n):
+        z = true[k] + rng.normal(0.0, 0.03, 2)
+        strong = _dets(t[k], z[None] if not faint[k] else np.zeros((0, 2)), 0.9)
+        weak = _dets(t[k], np.vstack([post, z]) if faint[k] else post[None], 0.3)
+        steps.append(SmootherInput(t[k], strong, blind, weak))
+    out = OfflineSmoother(Config(), OfflineConfig(weak_score=weak_score)).smooth(steps)
+    assert {int(i) for tr in out for i in tr.track_id} == {1}
+    assert all(_near(tr, post, 1.0) is None for tr in out)
+    want = TrackStatus.CONFIRMED if weak_score < 0.5 else TrackStatus.BRIDGED
+    for k in np.flatnonzero(faint):
+        assert out[k].status.tolist() == [want]
+        assert np.linalg.norm(out[k].pos[0] - true[k]) < 0.15
+    assert out[-1].hits[0] == (n if weak_score < 0.5 else int((~faint).sum()))
+
+
+def test_a_weak_detection_outside_the_gate_is_not_taken():
+    from socialfg.pipeline.smoother_tracklets import extend_with_weak
+
+    x = np.array([[0.0, 0.0, 1.0, 0.0], [5.0, 0.0, 0.0, 0.0]])
+    p = np.broadcast_to(np.diag([0.04, 0.04, 0.25, 0.25]), (2, 4, 4)).copy()
+    r = np.eye(2) * 0.04
+    weak = np.array([[0.1, 0.05], [5.0, 2.0]])  # near the first filter; 2 m (7 sigma) off the second
+    got, zw = extend_with_weak(x, p, np.array([0, 1]), weak, r, gate_chi2=9.21)
+    assert got.tolist() == [0]
+    assert np.allclose(zw, [[0.1, 0.05]])
+    assert 0.0 < x[0, 0] < 0.1 and x[1, 0] == 5.0  # the first filter moved towards it, the second did not
+
+
+def test_weak_detections_near_a_detected_person_are_that_persons():
+    """The weak detections a scan offers: at or above weak_score, and beyond the exclusion radius of
+    every detection above the threshold (a weak peak 0.4 m from a detected person is their other leg)."""
+    from socialfg.pipeline.smoother import weak_detections
+
+    strong = np.array([[0.0, 0.0]])
+    weak = _dets(0.0, np.array([[0.4, 0.0], [2.0, 0.0], [3.0, 0.0]]), 0.3)
+    weak = Detections(0.0, weak.pos, weak.vel, weak.cov, np.array([0.3, 0.3, 0.05]), weak.track_id)
+    step = SmootherInput(0.0, _dets(0.0, strong, 0.9), None, weak)
+    got = weak_detections(step, strong, min_score=0.1, exclusion_m=0.6)
+    assert got.tolist() == [[2.0, 0.0]]
+    assert weak_detections(step, strong, min_score=0.1, exclusion_m=0.0).tolist() == [[0.4, 0.0], [2.0, 0.0]]
+    assert weak_detections(SmootherInput(0.0, step.detections, None), strong, min_score=0.1,
+                           exclusion_m=0.6).shape == (0, 2)
