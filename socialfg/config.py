@@ -194,6 +194,10 @@ class ImputationConfig:
     # re-fit the scale and offset of q's logit on the validation part's simulated robots (later in
     # time than the training part: crowd density drifts over a run); false = the training fit as is
     recalibrate: bool = True
+    # trackers whose method gets q fitted on that tracker's own beliefs (calibration, recalibration and gate on
+    # simulated robots fed through it): a tracker that holds hidden people leaves fewer to impute; () = none,
+    # every method uses the calibration on Vanilla-MOT's view (docs/tuning.md)
+    calibrate_trackers: tuple[str, ...] = ("fg_offline",)
 
 
 @dataclass(frozen=True)
@@ -272,7 +276,7 @@ class OfflineConfig:
     tracklet_max_miss_s: float = 0.3  # s, first pass: short, pure tracklets to measure the flow from (not tuned)
     tracklet_max_in_view_s: float = 0.5  # s, ends after this long predicted in seen-free space (0.25: -1.0, 1: -0.2)
     init_vel_std_mps: float = 1.0  # m/s, velocity std of a new tracklet (a walking speed; not tuned)
-    weak_score: float = 0.1  # detections scoring in [weak_score, detection.score_threshold) may extend a tracklet,
+    weak_score: float = 1.0  # detections scoring in [weak_score, detection.score_threshold) may extend a tracklet,
     # never start one (pipeline.smoother_tracklets.extend_with_weak); at or above the threshold: none
     weak_min_hits: int = 1  # ... and only a tracklet with at least this many detections above the threshold
     flow_passes: int = 2  # passes after the first, coasting with the previous pass's flow (0: -6.8; 1: -0.4 at sigma 0.1)
@@ -362,7 +366,8 @@ _CHOICES = {
 }
 # Lists of names with known choices: not empty, no name twice, each one of these. data.sdd_labels is
 # not here: SDD label names are the annotation files' own free text.
-_NAME_CHOICES = {"evaluation.methods": METHOD_NAMES}
+_NAME_CHOICES = {"evaluation.methods": METHOD_NAMES, "imputation.calibrate_trackers": ("fg", "fg_offline")}
+_NAMES_MAY_BE_EMPTY = {"imputation.calibrate_trackers"}
 
 # Ranges. Every int and float key has one: by default a number must be >= 0 (each key is a count,
 # length, duration, rate, weight, noise level or probability; 0 is "off" or "none" where the field's
@@ -524,7 +529,7 @@ def _validate(dotted: str, value: Any) -> None:
     """Check one coerced value against the tables above."""
     if dotted in _CHOICES and value not in _CHOICES[dotted]:
         raise ConfigError(f"config key '{dotted}': expected one of {_CHOICES[dotted]}, found {value!r}")
-    if dotted in _NAME_CHOICES:
+    if dotted in _NAME_CHOICES and (value or dotted not in _NAMES_MAY_BE_EMPTY):
         _check_names(dotted, value, _NAME_CHOICES[dotted])
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return

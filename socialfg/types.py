@@ -516,6 +516,9 @@ class SocialModel:
         walkable: the scene's walkable prior (None for a model pooled over recordings).
         pcf: the PCF baseline's :class:`~socialfg.imputation.pcf.PcfModel`, or None.
         provenance: datasets, split, config hash, seed and code version (JSON-serialisable).
+        tracker_calibrations: q's map and gate fitted on the beliefs of a tracker that holds
+            hidden people itself (``"fg_offline"``: the offline smoother), used by that method
+            (:meth:`for_tracker`); a tracker without one uses ``calibration`` (Vanilla-MOT's view).
     """
 
     ties: TieModel
@@ -523,6 +526,14 @@ class SocialModel:
     walkable: WalkableMap | None = None
     pcf: object | None = None
     provenance: dict = field(default_factory=dict)
+    tracker_calibrations: dict = field(default_factory=dict)
+
+    def for_tracker(self, tracker: str) -> "SocialModel":
+        """The model as the method fed by ``tracker`` uses it: that tracker's calibration if fitted."""
+        calib = self.tracker_calibrations.get(tracker)
+        if calib is None:
+            return self
+        return SocialModel(self.ties, calib, self.walkable, self.pcf, self.provenance, self.tracker_calibrations)
 
     def save(self, path: str | Path) -> None:
         """Write an ``.npz`` (atomically: temp file then rename)."""
@@ -533,12 +544,11 @@ class SocialModel:
             r_edges=self.ties.r_edges, theta_edges=self.ties.theta_edges,
             strong=self.ties.strong, absent=self.ties.absent,
             padding=self.ties.padding, n_strong=self.ties.n_strong, n_absent=self.ties.n_absent,
-            calib=np.array([self.calibration.a, self.calibration.b, self.calibration.label_radius_m,
-                            self.calibration.kernel_sigma_m, self.calibration.gate_min_density]),
-            calib_target=np.array(self.calibration.target),
-            calib_context=np.asarray(self.calibration.context, dtype=np.float64),
+            **_calibration_arrays(self.calibration, ""),
             provenance=np.array(json.dumps(self.provenance, sort_keys=True, default=str)),
         )
+        for name, calib in self.tracker_calibrations.items():
+            arrays.update(_calibration_arrays(calib, f"{TRACKER_CALIB_SEP}{name}"))
         if self.walkable is not None:
             w = self.walkable
             arrays.update(walk_origin=w.grid.origin, walk_cpm=w.grid.cells_per_m, walk_mask=w.mask)
@@ -561,11 +571,9 @@ class SocialModel:
             with np.load(path) as z:
                 ties = TieModel(z["r_edges"], z["theta_edges"], z["strong"], z["absent"],
                                 float(z["padding"]), int(z["n_strong"]), int(z["n_absent"]))
-                calib = [float(v) for v in z["calib"]]
-                a, b, rad, sig = calib[:4]
-                gate = calib[4] if len(calib) > 4 else 0.0  # files written before the gate
-                target = str(z["calib_target"])
-                context = tuple(float(v) for v in z["calib_context"]) if "calib_context" in z else ()
+                calibration = _calibration_from(z, "")
+                trackers = {k[len("calib" + TRACKER_CALIB_SEP):]: _calibration_from(z, k[len("calib"):])
+                            for k in z.files if k.startswith("calib" + TRACKER_CALIB_SEP)}
                 walk = None
                 if "walk_mask" in z:
                     mask = z["walk_mask"].astype(bool)
@@ -586,4 +594,22 @@ class SocialModel:
                                   "'socialfg ties')") from exc
         except OSError as exc:
             raise DataFormatError(f"{path}: cannot read the model file ({exc.strerror or exc})") from exc
-        return SocialModel(ties, Calibration(a, b, rad, target, sig, gate, context), walk, pcf, prov)
+        return SocialModel(ties, calibration, walk, pcf, prov, trackers)
+
+
+TRACKER_CALIB_SEP = "__"  # a tracker's calibration arrays in a model file: calib__<tracker>, ...
+
+
+def _calibration_arrays(c: Calibration, suffix: str) -> dict:
+    return {f"calib{suffix}": np.array([c.a, c.b, c.label_radius_m, c.kernel_sigma_m, c.gate_min_density]),
+            f"calib_target{suffix}": np.array(c.target),
+            f"calib_context{suffix}": np.asarray(c.context, dtype=np.float64)}
+
+
+def _calibration_from(z, suffix: str) -> Calibration:
+    calib = [float(v) for v in z[f"calib{suffix}"]]
+    a, b, rad, sig = calib[:4]
+    gate = calib[4] if len(calib) > 4 else 0.0  # files written before the gate
+    target = str(z[f"calib_target{suffix}"])
+    context = tuple(float(v) for v in z[f"calib_context{suffix}"]) if f"calib_context{suffix}" in z else ()
+    return Calibration(a, b, rad, target, sig, gate, context)

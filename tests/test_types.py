@@ -22,6 +22,23 @@ def test_social_model_roundtrip(tmp_path):
     assert not list(tmp_path.glob("*.tmp*"))
 
 
+def test_tracker_calibrations_roundtrip_and_are_used_by_their_tracker_only(tmp_path):
+    r, t = np.linspace(0, 5, 21), np.linspace(-np.pi, np.pi, 37)
+    rng = np.random.default_rng(1)
+    ties = TieModel(r, t, rng.random((20, 36)), rng.random((20, 36)), 1.0, 10, 20)
+    own = Calibration(0.3, -1.2, 0.5, "kernel", 0.5, 0.07, (0.2, -0.5, 0.1))
+    off = Calibration(0.4, -2.0, 0.5, "kernel", 0.5, 0.09, (0.1, -0.4, 0.3))
+    model = SocialModel(ties, own, tracker_calibrations={"fg_offline": off})
+    model.save(tmp_path / "m.npz")
+    back = SocialModel.load(tmp_path / "m.npz")
+    assert back.calibration == own and back.tracker_calibrations == {"fg_offline": off}
+    assert back.for_tracker("fg_offline").calibration == off
+    assert back.for_tracker("fg") is back  # no calibration of its own: Vanilla-MOT's view
+    old = SocialModel(ties, own)  # a file written before tracker calibrations
+    old.save(tmp_path / "old.npz")
+    assert SocialModel.load(tmp_path / "old.npz").tracker_calibrations == {}
+
+
 def test_bad_model_file(tmp_path):
     p = tmp_path / "x.npz"
     p.write_bytes(b"not a zip")

@@ -15,7 +15,8 @@ from numpy.typing import NDArray
 
 from socialfg.atomic import atomic_path
 from socialfg.detection.metrics import detection_scores
-from socialfg.simulation import PerceptionRecord
+from socialfg.config import Config
+from socialfg.simulation import FrameObservation, PerceptionRecord
 from socialfg.tracking.io import write_mot_rows
 from socialfg.tracking.metrics import MotScorer
 
@@ -152,3 +153,23 @@ def perception_scores(logs: list[PerceptionLog], *, detector: str) -> dict[str, 
     return {"detection": {"detector": detector, **scores},
             "tracking": {n: m.summary() for n, m in mot_all.items()},
             "tracking_visible": {n: m.summary() for n, m in mot_vis.items()}}
+
+
+def attach_offline_beliefs(observations: list[FrameObservation], robot, plog: PerceptionLog, surfaces, *,
+                           cfg: Config, history: int) -> float:
+    """Method ``fg_offline``: the offline smoother over every scan of the run (never the ground
+    truth), its tracks logged for the MOT scores and attached to each observation as the belief
+    ``"fg_offline"``. Returns the smoother's ms per scan."""
+    from socialfg.pipeline.recording import offline_beliefs, smooth_offline
+
+    if not robot.inputs:  # the oracle detector: no tracks to smooth
+        return 0.0
+    timing: dict[str, list[float]] = {}
+    smoothed = smooth_offline(robot.inputs, cfg=cfg, surfaces=surfaces, timing=timing)
+    plog.extra["fg_offline"] = [track_rows(f, tr.track_id, tr.pos, np.where(tr.status == 1, 1.0, 0.5))
+                                for f, tr in enumerate(smoothed)]
+    index = {fr: i for i, fr in enumerate(plog.frames)}
+    beliefs = offline_beliefs(smoothed, [index[o.frame] for o in observations], history_len=history, cfg=cfg)
+    for o in observations:
+        o.beliefs["fg_offline"] = beliefs[index[o.frame]]
+    return timing["smoother"][0]

@@ -37,7 +37,7 @@ from socialfg.evaluation.metrics import (
     occupied_cells,
     reliability_counts,
 )
-from socialfg.evaluation.perception import PerceptionLog, perception_scores
+from socialfg.evaluation.perception import PerceptionLog, attach_offline_beliefs, perception_scores
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
 from socialfg.imputation.chance import uniform_placement
 from socialfg.learning import learn_model
@@ -171,27 +171,6 @@ def _fg_rows(rows: list[dict[str, Any]], base: dict[str, Any], obs: FrameObserva
     return times
 
 
-def _with_offline_beliefs(observations: list[FrameObservation], robot, plog: PerceptionLog, surfaces, *,
-                          cfg: Config, history: int) -> float:
-    """Method ``fg_offline``: the offline smoother over every scan of the run (never the ground
-    truth), its tracks logged for the MOT scores and attached to each observation as the belief
-    ``"fg_offline"``. Returns the smoother's ms per scan."""
-    from socialfg.evaluation.perception import track_rows
-    from socialfg.pipeline.recording import offline_beliefs, smooth_offline
-
-    if not robot.inputs:  # the oracle detector: no tracks to smooth
-        return 0.0
-    timing: dict[str, list[float]] = {}
-    smoothed = smooth_offline(robot.inputs, cfg=cfg, surfaces=surfaces, timing=timing)
-    plog.extra["fg_offline"] = [track_rows(f, tr.track_id, tr.pos, np.where(tr.status == 1, 1.0, 0.5))
-                                for f, tr in enumerate(smoothed)]
-    index = {fr: i for i, fr in enumerate(plog.frames)}
-    beliefs = offline_beliefs(smoothed, [index[o.frame] for o in observations], history_len=history, cfg=cfg)
-    for o in observations:
-        o.beliefs["fg_offline"] = beliefs[index[o.frame]]
-    return timing["smoother"][0]
-
-
 def evaluate_robot(
     traj: Trajectories, scene: Scene, robot_id: int, model: SocialModel, *, cfg: Config,
     methods: tuple[str, ...], rng: np.random.Generator, split_frame: int, end_frame: int | None = None,
@@ -234,7 +213,7 @@ def evaluate_robot(
     smoother_ms = 0.0
     if offline:  # hindsight: every scan of the run first, then the frames
         observations = list(observations)
-        smoother_ms = _with_offline_beliefs(observations, robot, plog, surfaces, cfg=cfg, history=history)
+        smoother_ms = attach_offline_beliefs(observations, robot, plog, surfaces, cfg=cfg, history=history)
     for obs in observations:
         times = dict(obs.timing_ms)
         det = obs.detections

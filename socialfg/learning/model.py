@@ -122,10 +122,39 @@ class _CalibrationData:
     walks: list = None  # the walkable prior of each kept frame (None = the model's)
 
 
+def _robot_observations(train: Trajectories, scene: Scene, robot_id: int, frames, ties: TieModel, *, cfg: Config,
+                        rng: np.random.Generator, tracker: str | None):
+    """One simulated robot's frames as the robot believes them: Vanilla-MOT's view (``tracker``
+    None), or the beliefs of ``tracker`` (``"fg"``: the online factor-graph tracker; ``"fg_offline"``:
+    the offline smoother over every scan of the run) in ``detections``, ``history`` and the tie
+    classes, as the method fed by that tracker sees the frame."""
+    if tracker is None:
+        yield from robot_frames(train, scene.obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames)
+        return
+    from socialfg.evaluation.perception import PerceptionLog, attach_offline_beliefs
+    from socialfg.graph.build import TieSurfaces
+    from socialfg.graph.tracker import GraphTracker
+    from socialfg.pipeline import RobotPipeline
+    from socialfg.pipeline.frame import with_belief
+    from socialfg.simulation import history_len, sample_period_s
+
+    surfaces = TieSurfaces.from_model(ties)
+    extra = {"fg": GraphTracker.from_config(cfg, surfaces)} if tracker == "fg" else {}
+    history = history_len(cfg, sample_period_s(train))
+    robot = RobotPipeline(cfg, history_len=history, trackers=extra, record=tracker == "fg_offline")
+    plog = PerceptionLog()
+    obs = list(robot_frames(train, scene.obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames, on_frame=plog,
+                            pipeline=robot))
+    if tracker == "fg_offline":
+        attach_offline_beliefs(obs, robot, plog, surfaces, cfg=cfg, history=history)
+    yield from (with_belief(o, tracker) for o in obs)
+
+
 def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: WalkableMap | None, *,
-                      cfg: Config, rng: np.random.Generator, progress: Progress, robot_offset: int = 0
-                      ) -> _CalibrationData:
-    """Simulate robots in the training split and collect q's features against the hidden people.
+                      cfg: Config, rng: np.random.Generator, progress: Progress, robot_offset: int = 0,
+                      tracker: str | None = None) -> _CalibrationData:
+    """Simulate robots in the training split and collect q's features against the hidden people
+    (the people the robot's beliefs miss: Vanilla-MOT's, or ``tracker``'s; :func:`_robot_observations`).
 
     ``robot_offset`` keeps robot ids of different scenes apart (the gate's bound is over robots).
     """
@@ -140,7 +169,7 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
     frame_lists = [eval_frames(train, int(rid), cfg=cfg)[: cfg.imputation.calibration_frames] for rid in robots]
     advance = progress("calibration", int(sum(len(f) for f in frame_lists)))
     for rid, frames, r in zip(robots, frame_lists, r_sim.spawn(len(robots))):
-        for obs in robot_frames(train, scene.obstacles, int(rid), cfg=cfg, rng=r, frame_filter=frames):
+        for obs in _robot_observations(train, scene, int(rid), frames, ties, cfg=cfg, rng=r, tracker=tracker):
             det = obs.detections
             comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
             hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
@@ -225,18 +254,27 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     walk = _scene_walkable(train, scene, cfg)
     held_out = validation is not None and len(validation) > 0
     calib = default_calibration(cfg)
+    trackers: dict[str, Calibration] = {}
     if cfg.imputation.calibrate:
         r_cal, r_val = rng.spawn(2) if held_out else (rng, None)
         data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress)
         held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress)
                 if held_out else None)
         calib = _fit(data, ties, walk, cfg=cfg, rng=data.rng, held_out=held)
+        # each tracker's own calibration, on simulated robots of its own streams (the vanilla ones stay as they were)
+        for name, r_t in zip(cfg.imputation.calibrate_trackers, rng.spawn(len(cfg.imputation.calibrate_trackers))):
+            rt_cal, rt_val = r_t.spawn(2)
+            data_t = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=rt_cal, progress=progress, tracker=name)
+            held_t = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=rt_val, progress=progress,
+                                        tracker=name) if held_out else None)
+            trackers[name] = _fit(data_t, ties, walk, cfg=cfg, rng=data_t.rng, held_out=held_t)
     pcf_model = _learn_pcf(train, scene, cfg) if pcf else None
     parts = ["ties", "walkable" if walk is not None else "", "calibration" if cfg.imputation.calibrate else "",
              "gate on validation" if cfg.imputation.calibrate and held_out else "",
-             "pcf" if pcf else ""]
+             *(f"calibration for {name}" for name in trackers), "pcf" if pcf else ""]
     return SocialModel(ties, calib, walk, pcf=pcf_model,
-                       provenance=provenance([scene], cfg=cfg, parts=[p for p in parts if p]))
+                       provenance=provenance([scene], cfg=cfg, parts=[p for p in parts if p]),
+                       tracker_calibrations=trackers)
 
 
 def _learn_pcf(train: Trajectories, scene: Scene, cfg: Config):
@@ -267,25 +305,42 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     ties = tie_model_from_samples(delta, strong, cfg=cfg.ties, directed=directed)
     calib = default_calibration(cfg)
     r_cal, r_gate = rng.spawn(2)
+    trackers: dict[str, Calibration] = {}
     if cfg.imputation.calibrate:
-        data = _CalibrationData([], [], [], None, [])
-        held = _CalibrationData([], [], [], None, [])
-        for i, (scene, train, val, r) in enumerate(zip(scenes, trains, vals, r_cal.spawn(len(scenes)))):
-            walk = _scene_walkable(train, scene, cfg)
-            r_train, r_val = r.spawn(2) if len(val) else (r, None)
-            parts_ = [(data, train, r_train)] + ([(held, val, r_val)] if r_val is not None else [])
-            for into, part, rp in parts_:
-                d = _calibration_data(part, scene, ties, walk, cfg=cfg, rng=rp, progress=progress,
-                                      robot_offset=i * ROBOT_ID_STRIDE)
-                into.feats += d.feats
-                into.labels += d.labels
-                into.frames += d.frames
-                into.walks += d.walks
-        calib = _fit(data, ties, None, cfg=cfg, rng=r_gate, held_out=held)
+        calib = _pooled_fit(scenes, trains, vals, ties, cfg=cfg, rng=r_cal, gate_rng=r_gate, progress=progress)
+        names = cfg.imputation.calibrate_trackers
+        for name, r_t in zip(names, rng.spawn(len(names))):
+            rt_cal, rt_gate = r_t.spawn(2)
+            trackers[name] = _pooled_fit(scenes, trains, vals, ties, cfg=cfg, rng=rt_cal, gate_rng=rt_gate,
+                                         progress=progress, tracker=name)
     parts = ["ties", "calibration"] if cfg.imputation.calibrate else ["ties"]
     if cfg.imputation.calibrate and any(len(v) for v in vals):
         parts.append("gate on validation")
-    return SocialModel(ties, calib, None, provenance=provenance(scenes, cfg=cfg, parts=parts))
+    parts += [f"calibration for {name}" for name in trackers]
+    return SocialModel(ties, calib, None, provenance=provenance(scenes, cfg=cfg, parts=parts),
+                       tracker_calibrations=trackers)
+
+
+def _pooled_fit(scenes: Sequence[Scene], trains: Sequence[Trajectories], vals: Sequence[Trajectories], ties: TieModel,
+                *, cfg: Config, rng: np.random.Generator, gate_rng: np.random.Generator, progress: Progress,
+                tracker: str | None = None) -> Calibration:
+    """q's calibration fitted on the pooled simulated training robots of every scene, the gate on
+    their pooled validation robots (each frame with its own scene's walkable prior), as seen
+    through Vanilla-MOT or ``tracker`` (:func:`_robot_observations`)."""
+    data = _CalibrationData([], [], [], None, [])
+    held = _CalibrationData([], [], [], None, [])
+    for i, (scene, train, val, r) in enumerate(zip(scenes, trains, vals, rng.spawn(len(scenes)))):
+        walk = _scene_walkable(train, scene, cfg)
+        r_train, r_val = r.spawn(2) if len(val) else (r, None)
+        parts_ = [(data, train, r_train)] + ([(held, val, r_val)] if r_val is not None else [])
+        for into, part, rp in parts_:
+            d = _calibration_data(part, scene, ties, walk, cfg=cfg, rng=rp, progress=progress,
+                                  robot_offset=i * ROBOT_ID_STRIDE, tracker=tracker)
+            into.feats += d.feats
+            into.labels += d.labels
+            into.frames += d.frames
+            into.walks += d.walks
+    return _fit(data, ties, None, cfg=cfg, rng=gate_rng, held_out=held)
 
 
 def with_scene_walkable(model: SocialModel, scene: Scene, *, cfg: Config) -> SocialModel:

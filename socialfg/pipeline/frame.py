@@ -70,6 +70,7 @@ def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surface
     tracks (``obs.beliefs[tracker]``; the oracle's detections when no tracker ran), Alg. 1 on them,
     each hypothesis refined in its graph (``graph.refine``; else Alg. 1's samples as they are).
     ``walkable``: the model's walkable prior already read on ``obs.blind.grid`` (None: read here).
+    q is the model's calibration for ``tracker`` when it has one (``SocialModel.for_tracker``).
 
     Returns:
         (the refined frame, the occupancy q before any virtual agent, timings in ms:
@@ -78,6 +79,7 @@ def fg_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, surface
     from socialfg.graph.hypotheses import RefinedFrame, refine_frame
 
     t0 = time.perf_counter()
+    model = model.for_tracker(tracker)
     fobs = with_belief(obs, tracker)
     wmask = walkable_mask(model, obs) if walkable is None else walkable
     comm, occ, hyps = impute_frame(fobs, model, lookup, cfg=cfg, rng=rng, walkable=wmask)

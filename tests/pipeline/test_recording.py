@@ -162,8 +162,8 @@ def test_a_recorded_bag_feeds_the_smoother_no_weak_detections_unless_asked():
     from socialfg.config import Config
     from socialfg.pipeline.robot import background_rules
 
-    cfg = Config()
-    assert background_rules(cfg) is cfg and cfg.offline.weak_score < cfg.detection.score_threshold
+    cfg = dataclasses.replace(Config(), offline=dataclasses.replace(Config().offline, weak_score=0.1))
+    assert background_rules(cfg) is cfg
     on = dataclasses.replace(cfg, background=dataclasses.replace(cfg.background, enabled=True))
     got = background_rules(on)
     assert got.offline.weak_score >= got.detection.score_threshold  # the weak band is empty
