@@ -37,7 +37,7 @@ from socialfg.data import load_scene
 from socialfg.evaluation.io import write_json
 from socialfg.evaluation.paired import paired_verdict
 from socialfg.evaluation.runner import evaluate
-from socialfg.learning import learn_pooled_model, with_scene_walkable
+from socialfg.learning import for_methods, learn_pooled_model, with_scene_walkable
 from socialfg.types import SocialModel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -111,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         for tag, names in sources_for(target).items():
             key = tuple(names)
             if key not in pooled:
-                pooled[key] = learn_pooled_model([scene(n) for n in names], cfg=cfg, rng=np.random.default_rng(cfg.seed))
+                pooled[key] = learn_pooled_model([scene(n) for n in names], cfg=for_methods(cfg, methods),
+                                                 rng=np.random.default_rng(cfg.seed))
             models[tag] = pooled[key]
         if default is not None:
             models["default"] = default

@@ -40,7 +40,7 @@ from socialfg.evaluation.metrics import (
 from socialfg.evaluation.perception import PerceptionLog, attach_offline_beliefs, perception_scores
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
 from socialfg.imputation.chance import uniform_placement
-from socialfg.learning import learn_model
+from socialfg.learning import for_methods, learn_model
 from socialfg.pipeline import RobotPipeline, fg_frame, impute_frame, tie_lookup
 from socialfg.pipeline.frame import walkable_mask
 from socialfg.sensing import occlusion_classes
@@ -399,8 +399,9 @@ def evaluate(
     end_frame = int(test.frame.max()) + 1
     robots = select_robots(test, n=n_robots, ids=robot_ids, cfg=cfg, rng=r_robots, source=scene.path or scene.name)
     if model is None and ("ties" in methods or "fg" in methods or "fg_offline" in methods):
-        model = rcache.cached_model(cache_dir, cfg, scene, lambda: learn_model(
-            train, scene, cfg=cfg, rng=r_model, progress=progress, validation=validation_part(traj, cfg.data)))
+        learn_cfg = for_methods(cfg, methods)  # only the tracker calibrations this run's methods use
+        model = rcache.cached_model(cache_dir, learn_cfg, scene, lambda: learn_model(
+            train, scene, cfg=learn_cfg, rng=r_model, progress=progress, validation=validation_part(traj, cfg.data)))
     elif model is None:
         model = SocialModel(learn_tie_model(train, cfg=cfg.ties), Calibration())
     pcf_model = None

@@ -236,6 +236,16 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
     return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots), rng=rngs[-1], strata=strata)
 
 
+def for_methods(cfg: Config, methods: Sequence[str]) -> Config:
+    """``cfg`` learning only the tracker calibrations that ``methods`` use (a tracker's method is
+    named after it: ``fg``, ``fg_offline``): a run without ``fg_offline`` need not simulate robots
+    through the smoother."""
+    keep = tuple(t for t in cfg.imputation.calibrate_trackers if t in methods)
+    if keep == cfg.imputation.calibrate_trackers:
+        return cfg
+    return replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=keep))
+
+
 def _scene_walkable(train: Trajectories, scene: Scene, cfg: Config) -> WalkableMap | None:
     """The walkable prior of ``scene`` from its training part ``train`` (None when
     ``imputation.use_walkable`` is off)."""

@@ -55,3 +55,12 @@ def test_learn_model_fits_one_calibration_per_tracker_and_only_those(dense):
     none = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=()))
     m0 = model_mod.learn_model(train, scene, cfg=none, rng=np.random.default_rng(0))
     assert m0.tracker_calibrations == {} and m0.calibration == m.calibration  # Vanilla's fit is untouched
+
+
+def test_a_run_learns_only_the_tracker_calibrations_its_methods_use():
+    from socialfg.learning import for_methods
+
+    cfg = load_config(None)
+    assert cfg.imputation.calibrate_trackers == ("fg_offline",)
+    assert for_methods(cfg, ("vanilla", "ties", "fg")).imputation.calibrate_trackers == ()
+    assert for_methods(cfg, ("vanilla", "fg_offline")) is cfg
