@@ -6,6 +6,11 @@ the training part: ground truth of the training part only), its imputation gate 
 in the *validation* part, held out from the calibration; the training part when there is none), and
 the PCF baseline's statistics. :func:`learn_model` learns on one scene, :func:`learn_pooled_model` on
 several (the default model shipped with the package, :mod:`socialfg.learning.default`).
+
+The calibration and gate are fitted once on Vanilla-MOT's view (methods ``ties`` and ``fg``) and
+once more per tracker of ``imputation.calibrate_trackers`` on the same kind of simulated robots
+seen through that tracker (``fg_offline``: the offline smoother, which already holds people
+Vanilla-MOT misses, so fewer are left to impute): ``SocialModel.tracker_calibrations``.
 """
 from __future__ import annotations
 
