@@ -148,17 +148,13 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             last_t[i] = t
             in_view[i] = 0.0
             strong_hits[i] += 1
-            for a, zj, xi, pi in zip(owner[i].tolist(), z[j], x[i], p[i]):
-                members[a].append((k, zj))
-                end_x[a], end_p[a] = xi.copy(), pi.copy()
+            _record(members, end_x, end_p, k, owner[i], z[j], x[i], p[i])
         fed = free_t[strong_hits[free_t] >= weak_min_hits]
         if weak is not None and len(fed) and len(weak[k]):
             got, zw = extend_with_weak(x, p, fed, weak[k], r, gate_chi2=gate_chi2)
             last_t[got] = t
             in_view[got] = 0.0
-            for a, zj, xi, pi in zip(owner[got].tolist(), zw, x[got], p[got]):
-                members[a].append((k, zj))
-                end_x[a], end_p[a] = xi.copy(), pi.copy()
+            _record(members, end_x, end_p, k, owner[got], zw, x[got], p[got])
             free_t = np.setdiff1d(free_t, got)
         alive = np.ones(len(x), bool)
         alive[free_t] = t - last_t[free_t] <= max_miss_s + 1e-9
@@ -184,6 +180,14 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
         zz = np.array([zj for _, zj in m], dtype=np.float64).reshape(-1, 2)
         out.append(Tracklet(steps, zz, np.zeros(4), np.zeros((4, 4)), xe, pe))
     return out
+
+
+def _record(members: list, end_x: list, end_p: list, k: int, owners: NDArray, z: NDArray, x: NDArray,
+            p: NDArray) -> None:
+    """Step ``k``'s detections ``z`` join their tracklets ``owners``, whose end states become ``x``, ``p``."""
+    for a, zj, xi, pi in zip(owners.tolist(), z, x, p):
+        members[a].append((k, zj))
+        end_x[a], end_p[a] = xi.copy(), pi.copy()
 
 
 def extend_with_weak(x: NDArray, p: NDArray, free_t: NDArray, weak: NDArray, r: NDArray, *, gate_chi2: float
