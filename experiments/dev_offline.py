@@ -115,9 +115,9 @@ def _as_detections(t: float, det: np.ndarray) -> Detections:
                       np.full(m, -1))
 
 
-def load_run(path: Path, *, threshold: float, weak_score: float = 1.0) -> dict:
-    """One cached robot run: the smoother's inputs (detections at or above ``threshold``, weak ones
-    in [``weak_score``, ``threshold``)) and what scoring needs."""
+def load_run(path: Path, *, threshold: float) -> dict:
+    """One cached robot run: the smoother's inputs (detections at or above ``threshold``, the rest
+    as weak ones: the smoother keeps those at or above ``offline.weak_score``) and what scoring needs."""
     z = np.load(path)
     n = len(z["t"])
     shape = tuple(int(s) for s in z["shape"])
@@ -125,7 +125,7 @@ def load_run(path: Path, *, threshold: float, weak_score: float = 1.0) -> dict:
     steps = []
     for f, raw in enumerate(_by_frame(z["det"], n)):
         det = raw[raw[:, 3] >= threshold]
-        weak = raw[(raw[:, 3] >= weak_score) & (raw[:, 3] < threshold)]
+        weak = raw[raw[:, 3] < threshold]
         grid = GridSpec(z["origin"][f], cpm, shape)
         size = shape[0] * shape[1]
         unseen = np.unpackbits(z["unseen"][f])[:size].reshape(shape).astype(np.float64)
@@ -278,7 +278,7 @@ def score(args, cfg) -> dict:
         ms = []
         ceiling = np.zeros(3, np.int64)
         for r, path in enumerate(sorted((Path(args.cache) / args.split).glob(f"{name}_robot*.npz"))):
-            run = load_run(path, threshold=cfg.detection.score_threshold, weak_score=offline.weak_score)
+            run = load_run(path, threshold=cfg.detection.score_threshold)
             smoother = OfflineSmoother(cfg, offline, surfaces)
             t0 = time.process_time()  # CPU time: the machine is shared, wall time is not ours
             out = smoother.smooth(run["steps"])

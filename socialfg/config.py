@@ -278,7 +278,6 @@ class OfflineConfig:
     init_vel_std_mps: float = 1.0  # m/s, velocity std of a new tracklet (a walking speed; not tuned)
     weak_score: float = 1.0  # detections scoring in [weak_score, detection.score_threshold) may extend a tracklet,
     # never start one (pipeline.smoother_tracklets.extend_with_weak); at or above the threshold: none
-    weak_min_hits: int = 1  # ... and only a tracklet with at least this many detections above the threshold
     flow_passes: int = 2  # passes after the first, coasting with the previous pass's flow (0: -6.8; 1: -0.4 at sigma 0.1)
     flow_max_miss_s: float = 2.0  # s, max_miss of those passes (3: -0.45 at sigma 0.15)
     # crowd flow (relink.CrowdFlow)
@@ -401,7 +400,6 @@ _POSITIVE = {
     "offline.tracklet_qc", "offline.tracklet_sigma_m", "offline.max_gap_s", "offline.link_qc", "offline.motion_qc",
     "offline.flow_sigma_m", "offline.flow_sigma_mps", "offline.flow_own_weight", "offline.vel_prior_sigma_mps",
     "offline.occlusion_sigma_m", "offline.occlusion_max_shift_m", "offline.min_hits", "offline.link_min_hits",
-    "offline.weak_min_hits",
 }
 # Fractions, probabilities and blend weights: in [0, 1].
 _UNIT_INTERVAL = {

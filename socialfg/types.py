@@ -530,10 +530,10 @@ class SocialModel:
 
     def for_tracker(self, tracker: str) -> "SocialModel":
         """The model as the method fed by ``tracker`` uses it: that tracker's calibration if fitted."""
+        from dataclasses import replace
+
         calib = self.tracker_calibrations.get(tracker)
-        if calib is None:
-            return self
-        return SocialModel(self.ties, calib, self.walkable, self.pcf, self.provenance, self.tracker_calibrations)
+        return self if calib is None else replace(self, calibration=calib)
 
     def save(self, path: str | Path) -> None:
         """Write an ``.npz`` (atomically: temp file then rename)."""

@@ -173,3 +173,34 @@ def attach_offline_beliefs(observations: list[FrameObservation], robot, plog: Pe
     for o in observations:
         o.beliefs["fg_offline"] = beliefs[index[o.frame]]
     return timing["smoother"][0]
+
+
+def perceived_run(traj, obstacles, robot_id: int, frames, surfaces, *, cfg: Config, rng, fg: bool, offline: bool):
+    """One simulated robot run through the robot side, as a method needs it: Vanilla-MOT, plus the
+    factor-graph tracker when ``fg`` (and ``graph.fg_tracker``), plus the offline smoother over every
+    scan of the run when ``offline`` (its tracks as the belief ``"fg_offline"``,
+    :func:`attach_offline_beliefs`). ``surfaces``: the tie surfaces of those trackers (None when
+    neither runs).
+
+    Returns:
+        (the frames in ``frames``: a list when ``offline``, else a lazy iterator; the perception
+        log; the tie-history length in scans; the smoother's ms per scan, 0 without it).
+    """
+    from socialfg.pipeline import RobotPipeline
+    from socialfg.simulation import history_len, robot_frames, sample_period_s
+
+    extra = {}
+    if fg and cfg.graph.fg_tracker:
+        from socialfg.graph.tracker import GraphTracker
+
+        extra["fg"] = GraphTracker.from_config(cfg, surfaces)
+    history = history_len(cfg, sample_period_s(traj))
+    robot = RobotPipeline(cfg, history_len=history, trackers=extra, record=offline)
+    plog = PerceptionLog()
+    observations = robot_frames(traj, obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames, on_frame=plog,
+                                pipeline=robot)
+    smoother_ms = 0.0
+    if offline:  # hindsight: every scan of the run first, then the frames
+        observations = list(observations)
+        smoother_ms = attach_offline_beliefs(observations, robot, plog, surfaces, cfg=cfg, history=history)
+    return observations, plog, history, smoother_ms

@@ -37,14 +37,14 @@ from socialfg.evaluation.metrics import (
     occupied_cells,
     reliability_counts,
 )
-from socialfg.evaluation.perception import PerceptionLog, attach_offline_beliefs, perception_scores
+from socialfg.evaluation.perception import PerceptionLog, perceived_run, perception_scores
 from socialfg.imputation.pcf import PcfModel, learn_pcf, pcf_impute
 from socialfg.imputation.chance import uniform_placement
 from socialfg.learning import for_methods, learn_model
-from socialfg.pipeline import RobotPipeline, fg_frame, impute_frame, tie_lookup
+from socialfg.pipeline import fg_frame, impute_frame, tie_lookup
 from socialfg.pipeline.frame import walkable_mask
 from socialfg.sensing import occlusion_classes
-from socialfg.simulation import FrameObservation, eval_frames, history_len, robot_frames, sample_period_s
+from socialfg.simulation import FrameObservation, eval_frames
 from socialfg.ties import learn_tie_model
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import (
@@ -196,24 +196,15 @@ def evaluate_robot(
         raise InputError("method 'pcf' needs a PCF model (evaluate() learns it on the training split)")
     off_rngs = iter(r_imp.spawn(max(1, len(frames))))
     uni_rngs = iter(r_imp.spawn(max(1, len(frames))))  # spawned last: the other methods' draws stay
-    plog = PerceptionLog()
-    surfaces, extra = None, {}
+    surfaces = None
     offline = "fg_offline" in methods
     if "fg" in methods or offline:
         from socialfg.graph.build import TieSurfaces
-        from socialfg.graph.tracker import GraphTracker
 
         surfaces = TieSurfaces.from_model(model.ties)
-        if cfg.graph.fg_tracker:
-            extra["fg"] = GraphTracker.from_config(cfg, surfaces)
-    history = history_len(cfg, sample_period_s(traj))
-    robot = RobotPipeline(cfg, history_len=history, trackers=extra, record=offline)
-    observations = robot_frames(traj, scene.obstacles, robot_id, cfg=cfg, rng=r_sim, frame_filter=frames,
-                                on_frame=plog, pipeline=robot)
-    smoother_ms = 0.0
-    if offline:  # hindsight: every scan of the run first, then the frames
-        observations = list(observations)
-        smoother_ms = attach_offline_beliefs(observations, robot, plog, surfaces, cfg=cfg, history=history)
+    observations, plog, history, smoother_ms = perceived_run(
+        traj, scene.obstacles, robot_id, frames, surfaces, cfg=cfg, rng=r_sim, fg=surfaces is not None,
+        offline=offline)
     for obs in observations:
         times = dict(obs.timing_ms)
         det = obs.detections

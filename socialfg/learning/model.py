@@ -134,25 +134,14 @@ def _robot_observations(train: Trajectories, scene: Scene, robot_id: int, frames
     the offline smoother over every scan of the run) in ``detections``, ``history`` and the tie
     classes, as the method fed by that tracker sees the frame."""
     if tracker is None:
-        yield from robot_frames(train, scene.obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames)
-        return
-    from socialfg.evaluation.perception import PerceptionLog, attach_offline_beliefs
+        return robot_frames(train, scene.obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames)
+    from socialfg.evaluation.perception import perceived_run
     from socialfg.graph.build import TieSurfaces
-    from socialfg.graph.tracker import GraphTracker
-    from socialfg.pipeline import RobotPipeline
     from socialfg.pipeline.frame import with_belief
-    from socialfg.simulation import history_len, sample_period_s
 
-    surfaces = TieSurfaces.from_model(ties)
-    extra = {"fg": GraphTracker.from_config(cfg, surfaces)} if tracker == "fg" else {}
-    history = history_len(cfg, sample_period_s(train))
-    robot = RobotPipeline(cfg, history_len=history, trackers=extra, record=tracker == "fg_offline")
-    plog = PerceptionLog()
-    obs = list(robot_frames(train, scene.obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames, on_frame=plog,
-                            pipeline=robot))
-    if tracker == "fg_offline":
-        attach_offline_beliefs(obs, robot, plog, surfaces, cfg=cfg, history=history)
-    yield from (with_belief(o, tracker) for o in obs)
+    obs, _, _, _ = perceived_run(train, scene.obstacles, robot_id, frames, TieSurfaces.from_model(ties), cfg=cfg,
+                                 rng=rng, fg=tracker == "fg", offline=tracker == "fg_offline")
+    return (with_belief(o, tracker) for o in obs)
 
 
 def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: WalkableMap | None, *,
@@ -272,17 +261,13 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     trackers: dict[str, Calibration] = {}
     if cfg.imputation.calibrate:
         r_cal, r_val = rng.spawn(2) if held_out else (rng, None)
-        data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress)
-        held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress)
-                if held_out else None)
-        calib = _fit(data, ties, walk, cfg=cfg, rng=data.rng, held_out=held)
+        calib = _scene_fit(train, validation, scene, ties, walk, cfg=cfg, r_cal=r_cal, r_val=r_val, progress=progress)
         # each tracker's own calibration, on simulated robots of its own streams (the vanilla ones stay as they were)
-        for name, r_t in zip(cfg.imputation.calibrate_trackers, rng.spawn(len(cfg.imputation.calibrate_trackers))):
+        names = cfg.imputation.calibrate_trackers
+        for name, r_t in zip(names, rng.spawn(len(names))):
             rt_cal, rt_val = r_t.spawn(2)
-            data_t = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=rt_cal, progress=progress, tracker=name)
-            held_t = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=rt_val, progress=progress,
-                                        tracker=name) if held_out else None)
-            trackers[name] = _fit(data_t, ties, walk, cfg=cfg, rng=data_t.rng, held_out=held_t)
+            trackers[name] = _scene_fit(train, validation, scene, ties, walk, cfg=cfg, r_cal=rt_cal,
+                                        r_val=rt_val if held_out else None, progress=progress, tracker=name)
     pcf_model = _learn_pcf(train, scene, cfg) if pcf else None
     parts = ["ties", "walkable" if walk is not None else "", "calibration" if cfg.imputation.calibrate else "",
              "gate on validation" if cfg.imputation.calibrate and held_out else "",
@@ -290,6 +275,18 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     return SocialModel(ties, calib, walk, pcf=pcf_model,
                        provenance=provenance([scene], cfg=cfg, parts=[p for p in parts if p]),
                        tracker_calibrations=trackers)
+
+
+def _scene_fit(train: Trajectories, validation: Trajectories | None, scene: Scene, ties: TieModel,
+               walk: WalkableMap | None, *, cfg: Config, r_cal: np.random.Generator, r_val: np.random.Generator | None,
+               progress: Progress, tracker: str | None = None) -> Calibration:
+    """q's calibration on simulated robots of ``train``, recalibrated and gated on robots of
+    ``validation`` (drawn from ``r_val``; None: no held-out part), as seen through Vanilla-MOT or
+    ``tracker`` (:func:`_robot_observations`)."""
+    data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress, tracker=tracker)
+    held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress, tracker=tracker)
+            if r_val is not None else None)
+    return _fit(data, ties, walk, cfg=cfg, rng=data.rng, held_out=held)
 
 
 def _learn_pcf(train: Trajectories, scene: Scene, cfg: Config):

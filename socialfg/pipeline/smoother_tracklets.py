@@ -99,7 +99,7 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
                     init_vel_std: float, gate_chi2: float, max_miss_s: float, max_miss_in_view_s: float = np.inf,
                     seen_free: Callable[[int, NDArray], NDArray] | None = None,
                     flow: Callable[[int, NDArray, NDArray], NDArray] | None = None,
-                    weak: Sequence[NDArray] | None = None, weak_min_hits: int = 1) -> list[Tracklet]:
+                    weak: Sequence[NDArray] | None = None) -> list[Tracklet]:
     """The forward pass (module docstring).
 
     Args:
@@ -119,8 +119,6 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
         weak: T arrays (W_k, 2) of weak detections (scored below the threshold): after the
             detections are assigned, a live tracklet left unmatched may take one of them
             (:func:`extend_with_weak`); a weak detection never starts a tracklet. None: none.
-        weak_min_hits: ... only a tracklet with at least this many (non-weak) detections (ByteTrack's
-            second association is for established tracks: a clutter tracklet is not fed weak ones).
     Returns:
         The tracklets, in order of birth, with ``start``/``start_cov`` still unset (zeros; see
         :func:`backward_start_states`).
@@ -130,7 +128,6 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
     owner = np.zeros(0, np.int64)  # tracklet index of each live filter
     last_t = np.zeros(0)
     in_view = np.zeros(0)  # unmatched seconds spent predicted in seen-free space
-    strong_hits = np.zeros(0, np.int64)  # detections above the threshold so far, per live filter
     members: list[list[tuple[int, NDArray]]] = []
     end_x: list[NDArray] = []
     end_p: list[NDArray] = []
@@ -147,11 +144,9 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             x[i], p[i], _, _ = update(x[i], p[i], z[j], r)
             last_t[i] = t
             in_view[i] = 0.0
-            strong_hits[i] += 1
             _record(members, end_x, end_p, k, owner[i], z[j], x[i], p[i])
-        fed = free_t[strong_hits[free_t] >= weak_min_hits]
-        if weak is not None and len(fed) and len(weak[k]):
-            got, zw = extend_with_weak(x, p, fed, weak[k], r, gate_chi2=gate_chi2)
+        if weak is not None and len(free_t) and len(weak[k]):
+            got, zw = extend_with_weak(x, p, free_t, weak[k], r, gate_chi2=gate_chi2)
             last_t[got] = t
             in_view[got] = 0.0
             _record(members, end_x, end_p, k, owner[got], zw, x[got], p[got])
@@ -162,7 +157,6 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             in_view[free_t] += np.where(seen_free(k, x[free_t, :2]), t - times[k - 1], 0.0)
             alive[free_t] &= in_view[free_t] <= max_miss_in_view_s + 1e-9
         x, p, owner, last_t, in_view = x[alive], p[alive], owner[alive], last_t[alive], in_view[alive]
-        strong_hits = strong_hits[alive]
         if len(free_d):
             xb, pb = _prior(z[free_d], sigma_z, init_vel_std)
             first = len(members)
@@ -173,7 +167,6 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             owner = np.concatenate([owner, np.arange(first, first + len(free_d))])
             last_t = np.concatenate([last_t, np.full(len(free_d), t)])
             in_view = np.concatenate([in_view, np.zeros(len(free_d))])
-            strong_hits = np.concatenate([strong_hits, np.ones(len(free_d), np.int64)])
     out = []
     for m, xe, pe in zip(members, end_x, end_p):
         steps = np.array([s for s, _ in m], dtype=np.int64)
