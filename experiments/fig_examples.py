@@ -35,7 +35,7 @@ from socialfg.evaluation.io import write_csv, write_json
 from socialfg.evaluation.kde import occupancy_kde
 from socialfg.evaluation.metrics import hidden_people, occupancy_mse
 from socialfg.evaluation.runner import select_robots
-from socialfg.learning import learn_model
+from socialfg.learning import for_methods, learn_model
 from socialfg.pipeline import impute_frame, tie_lookup
 from socialfg.simulation import eval_frames, robot_frames
 from socialfg.plotting import grid_extent, new_figure, save_figure
@@ -82,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         scene = load_scene(DATASETS[name], cfg=cfg.data)
         traj = scene.trajectories
         train, test = training_part(traj, cfg.data), evaluation_part(traj, cfg.data)
-        model = learn_model(train, scene, cfg=cfg, rng=r_model, validation=validation_part(traj, cfg.data))
+        model = learn_model(train, scene, cfg=for_methods(cfg, ("ties",)), rng=r_model,
+                            validation=validation_part(traj, cfg.data))
         lookup = tie_lookup(model.ties, cfg)
         split_frame = int(test.frame.min())
         # 2. Robots drawn among the test-split pedestrians observed long enough.

@@ -21,7 +21,7 @@ import numpy as np
 from socialfg.config import load_config
 from socialfg.data import load_scene
 from socialfg.evaluation.runner import evaluate
-from socialfg.learning import learn_pooled_model
+from socialfg.learning import for_methods, learn_pooled_model
 from socialfg.learning.model import with_scene_walkable
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -52,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     for target in (t.strip() for t in args.targets.split(",")):
         t0 = time.time()
         others = [n for n in HERMES if n != target]
-        pooled = learn_pooled_model([load_scene(DATASETS[n], cfg=cfg.data) for n in others], cfg=cfg,
+        pooled = learn_pooled_model([load_scene(DATASETS[n], cfg=cfg.data) for n in others],
+                                    cfg=for_methods(cfg, methods),
                                     rng=np.random.default_rng(cfg.seed))
         sc = load_scene(DATASETS[target], cfg=cfg.data)
         res = evaluate(sc, backend=backend, cfg=cfg, methods=methods, n_robots=args.robots,

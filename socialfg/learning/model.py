@@ -128,32 +128,38 @@ class _CalibrationData:
 
 
 def _robot_observations(train: Trajectories, scene: Scene, robot_id: int, frames, ties: TieModel, *, cfg: Config,
-                        rng: np.random.Generator, tracker: str | None):
-    """One simulated robot's frames as the robot believes them: Vanilla-MOT's view (``tracker``
-    None), or the beliefs of ``tracker`` (``"fg"``: the online factor-graph tracker; ``"fg_offline"``:
-    the offline smoother over every scan of the run) in ``detections``, ``history`` and the tie
-    classes, as the method fed by that tracker sees the frame."""
-    if tracker is None:
+                        rng: np.random.Generator, trackers: Sequence[str]):
+    """One simulated robot's frames as the robot believes them: Vanilla-MOT's view in
+    ``detections``, ``history`` and the tie classes, and, per name of ``trackers`` (``"fg"``: the
+    online factor-graph tracker; ``"fg_offline"``: the offline smoother over every scan of the run),
+    that tracker's beliefs in ``beliefs`` (:func:`socialfg.pipeline.frame.with_belief`). One
+    simulation feeds every view, so each tracker's calibration sees the same robots and scans."""
+    if not trackers:
         return robot_frames(train, scene.obstacles, robot_id, cfg=cfg, rng=rng, frame_filter=frames)
     from socialfg.evaluation.perception import perceived_run
     from socialfg.graph.build import TieSurfaces
-    from socialfg.pipeline.frame import with_belief
 
     obs, _, _, _ = perceived_run(train, scene.obstacles, robot_id, frames, TieSurfaces.from_model(ties), cfg=cfg,
-                                 rng=rng, fg=tracker == "fg", offline=tracker == "fg_offline")
-    return (with_belief(o, tracker) for o in obs)
+                                 rng=rng, fg="fg" in trackers, offline="fg_offline" in trackers)
+    return obs
 
 
 def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: WalkableMap | None, *,
                       cfg: Config, rng: np.random.Generator, progress: Progress, robot_offset: int = 0,
-                      tracker: str | None = None) -> _CalibrationData:
+                      trackers: Sequence[str] = ()) -> dict[str | None, _CalibrationData]:
     """Simulate robots in the training split and collect q's features against the hidden people
-    (the people the robot's beliefs miss: Vanilla-MOT's, or ``tracker``'s; :func:`_robot_observations`).
+    (the people the robot's beliefs miss), per view: ``None`` for Vanilla-MOT's, and one per name
+    of ``trackers`` (:func:`_robot_observations`, one simulation for every view).
 
+    Vanilla-MOT's view draws from ``rng`` exactly as when it is the only view; each tracker's
+    feature subsampling (and the gate's fit after it) draws from its own child of ``rng``.
     ``robot_offset`` keeps robot ids of different scenes apart (the gate's bound is over robots).
     """
+    from socialfg.pipeline.frame import with_belief
+
     r_pick, r_sim, r_sub = rng.spawn(3)
-    out = _CalibrationData([], [], [], r_sub, [])
+    subs = dict(zip([None, *trackers], [r_sub, *rng.spawn(len(trackers))]))
+    out = {view: _CalibrationData([], [], [], r, []) for view, r in subs.items()}
     elig = eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
     if len(elig) == 0:
         return out
@@ -163,21 +169,24 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
     frame_lists = [eval_frames(train, int(rid), cfg=cfg)[: cfg.imputation.calibration_frames] for rid in robots]
     advance = progress("calibration", int(sum(len(f) for f in frame_lists)))
     for rid, frames, r in zip(robots, frame_lists, r_sim.spawn(len(robots))):
-        for obs in _robot_observations(train, scene, int(rid), frames, ties, cfg=cfg, rng=r, tracker=tracker):
-            det = obs.detections
-            comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-            hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
-            wmask = walkable_on_grid(walk, obs.blind.grid) if walk is not None else None
-            f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
-                                         robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,
-                                         label_radius_m=radius, rng=r_sub,
-                                         target=cfg.imputation.calibration_target,
-                                         kernel_sigma_m=cfg.evaluation.kernel_sigma_m,
-                                         context=cfg.imputation.context_features)
-            out.feats.append(f)
-            out.labels.append(lab)
-            out.frames.append((robot_offset + int(rid), replace(obs, scan=None, history=[], raw_detections=None)))
-            out.walks.append(walk)
+        for seen in _robot_observations(train, scene, int(rid), frames, ties, cfg=cfg, rng=r, trackers=trackers):
+            wmask = walkable_on_grid(walk, seen.blind.grid) if walk is not None else None
+            for view, into in out.items():
+                obs = seen if view is None else with_belief(seen, view)
+                det = obs.detections
+                comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+                hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
+                f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
+                                             robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,
+                                             label_radius_m=radius, rng=into.rng,
+                                             target=cfg.imputation.calibration_target,
+                                             kernel_sigma_m=cfg.evaluation.kernel_sigma_m,
+                                             context=cfg.imputation.context_features)
+                into.feats.append(f)
+                into.labels.append(lab)
+                into.frames.append((robot_offset + int(rid), replace(obs, scan=None, history=[],
+                                                                     raw_detections=None, beliefs={})))
+                into.walks.append(walk)
             advance(1)
     return out
 
@@ -261,13 +270,9 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
     trackers: dict[str, Calibration] = {}
     if cfg.imputation.calibrate:
         r_cal, r_val = rng.spawn(2) if held_out else (rng, None)
-        calib = _scene_fit(train, validation, scene, ties, walk, cfg=cfg, r_cal=r_cal, r_val=r_val, progress=progress)
-        # each tracker's own calibration, on simulated robots of its own streams (the vanilla ones stay as they were)
-        names = cfg.imputation.calibrate_trackers
-        for name, r_t in zip(names, rng.spawn(len(names))):
-            rt_cal, rt_val = r_t.spawn(2)
-            trackers[name] = _scene_fit(train, validation, scene, ties, walk, cfg=cfg, r_cal=rt_cal,
-                                        r_val=rt_val if held_out else None, progress=progress, tracker=name)
+        fits = _scene_fit(train, validation, scene, ties, walk, cfg=cfg, r_cal=r_cal, r_val=r_val, progress=progress)
+        calib = fits.pop(None)
+        trackers = fits
     pcf_model = _learn_pcf(train, scene, cfg) if pcf else None
     parts = ["ties", "walkable" if walk is not None else "", "calibration" if cfg.imputation.calibrate else "",
              "gate on validation" if cfg.imputation.calibrate and held_out else "",
@@ -279,14 +284,15 @@ def learn_model(train: Trajectories, scene: Scene, *, cfg: Config, rng: np.rando
 
 def _scene_fit(train: Trajectories, validation: Trajectories | None, scene: Scene, ties: TieModel,
                walk: WalkableMap | None, *, cfg: Config, r_cal: np.random.Generator, r_val: np.random.Generator | None,
-               progress: Progress, tracker: str | None = None) -> Calibration:
+               progress: Progress) -> dict[str | None, Calibration]:
     """q's calibration on simulated robots of ``train``, recalibrated and gated on robots of
-    ``validation`` (drawn from ``r_val``; None: no held-out part), as seen through Vanilla-MOT or
-    ``tracker`` (:func:`_robot_observations`)."""
-    data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress, tracker=tracker)
-    held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress, tracker=tracker)
-            if r_val is not None else None)
-    return _fit(data, ties, walk, cfg=cfg, rng=data.rng, held_out=held)
+    ``validation`` (drawn from ``r_val``; None: no held-out part): per view, ``None`` for
+    Vanilla-MOT's and each tracker of ``imputation.calibrate_trackers`` (:func:`_calibration_data`)."""
+    views = cfg.imputation.calibrate_trackers
+    data = _calibration_data(train, scene, ties, walk, cfg=cfg, rng=r_cal, progress=progress, trackers=views)
+    held = (_calibration_data(validation, scene, ties, walk, cfg=cfg, rng=r_val, progress=progress, trackers=views)
+            if r_val is not None else {})
+    return {view: _fit(d, ties, walk, cfg=cfg, rng=d.rng, held_out=held.get(view)) for view, d in data.items()}
 
 
 def _learn_pcf(train: Trajectories, scene: Scene, cfg: Config):
@@ -319,12 +325,9 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
     r_cal, r_gate = rng.spawn(2)
     trackers: dict[str, Calibration] = {}
     if cfg.imputation.calibrate:
-        calib = _pooled_fit(scenes, trains, vals, ties, cfg=cfg, rng=r_cal, gate_rng=r_gate, progress=progress)
-        names = cfg.imputation.calibrate_trackers
-        for name, r_t in zip(names, rng.spawn(len(names))):
-            rt_cal, rt_gate = r_t.spawn(2)
-            trackers[name] = _pooled_fit(scenes, trains, vals, ties, cfg=cfg, rng=rt_cal, gate_rng=rt_gate,
-                                         progress=progress, tracker=name)
+        fits = _pooled_fit(scenes, trains, vals, ties, cfg=cfg, rng=r_cal, gate_rng=r_gate, progress=progress)
+        calib = fits.pop(None)
+        trackers = fits
     parts = ["ties", "calibration"] if cfg.imputation.calibrate else ["ties"]
     if cfg.imputation.calibrate and any(len(v) for v in vals):
         parts.append("gate on validation")
@@ -334,25 +337,33 @@ def learn_pooled_model(scenes: Sequence[Scene], *, cfg: Config, rng: np.random.G
 
 
 def _pooled_fit(scenes: Sequence[Scene], trains: Sequence[Trajectories], vals: Sequence[Trajectories], ties: TieModel,
-                *, cfg: Config, rng: np.random.Generator, gate_rng: np.random.Generator, progress: Progress,
-                tracker: str | None = None) -> Calibration:
+                *, cfg: Config, rng: np.random.Generator, gate_rng: np.random.Generator,
+                progress: Progress) -> dict[str | None, Calibration]:
     """q's calibration fitted on the pooled simulated training robots of every scene, the gate on
-    their pooled validation robots (each frame with its own scene's walkable prior), as seen
-    through Vanilla-MOT or ``tracker`` (:func:`_robot_observations`)."""
-    data = _CalibrationData([], [], [], None, [])
-    held = _CalibrationData([], [], [], None, [])
+    their pooled validation robots (each frame with its own scene's walkable prior), per view:
+    ``None`` for Vanilla-MOT's and each tracker of ``imputation.calibrate_trackers``
+    (:func:`_calibration_data`, one simulation for every view). Vanilla-MOT's gate draws from
+    ``gate_rng``, each tracker's from its own child of it."""
+    views = (None, *cfg.imputation.calibrate_trackers)
+    data = {v: _CalibrationData([], [], [], None, []) for v in views}
+    held = {v: _CalibrationData([], [], [], None, []) for v in views}
     for i, (scene, train, val, r) in enumerate(zip(scenes, trains, vals, rng.spawn(len(scenes)))):
         walk = _scene_walkable(train, scene, cfg)
         r_train, r_val = r.spawn(2) if len(val) else (r, None)
         parts_ = [(data, train, r_train)] + ([(held, val, r_val)] if r_val is not None else [])
         for into, part, rp in parts_:
-            d = _calibration_data(part, scene, ties, walk, cfg=cfg, rng=rp, progress=progress,
-                                  robot_offset=i * ROBOT_ID_STRIDE, tracker=tracker)
-            into.feats += d.feats
-            into.labels += d.labels
-            into.frames += d.frames
-            into.walks += d.walks
-    return _fit(data, ties, None, cfg=cfg, rng=gate_rng, held_out=held)
+            per_view = _calibration_data(part, scene, ties, walk, cfg=cfg, rng=rp, progress=progress,
+                                         robot_offset=i * ROBOT_ID_STRIDE, trackers=views[1:])
+            for view, d in per_view.items():
+                into[view].feats += d.feats
+                into[view].labels += d.labels
+                into[view].frames += d.frames
+                into[view].walks += d.walks
+    fits = {None: _fit(data[None], ties, None, cfg=cfg, rng=gate_rng, held_out=held[None])}
+    # spawned after Vanilla-MOT's fit has drawn its children, so that its draws stay as with no tracker
+    for v, r in zip(views[1:], gate_rng.spawn(len(views) - 1)):
+        fits[v] = _fit(data[v], ties, None, cfg=cfg, rng=r, held_out=held[v])
+    return fits
 
 
 def with_scene_walkable(model: SocialModel, scene: Scene, *, cfg: Config) -> SocialModel:

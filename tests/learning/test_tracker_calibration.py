@@ -30,9 +30,16 @@ def test_the_smoothers_view_holds_hidden_people_that_vanillas_misses(dense):
     cfg, scene, train, ties = dense
     rid = int(eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)[3])
     frames = eval_frames(train, rid, cfg=cfg)[:8]
-    views = {name: list(model_mod._robot_observations(train, scene, rid, frames, ties, cfg=cfg,
-                                                      rng=np.random.default_rng(5), tracker=name))
-             for name in (None, "fg_offline")}
+    from socialfg.pipeline.frame import with_belief
+
+    seen = list(model_mod._robot_observations(train, scene, rid, frames, ties, cfg=cfg,
+                                              rng=np.random.default_rng(5), trackers=("fg_offline",)))
+    alone = list(model_mod._robot_observations(train, scene, rid, frames, ties, cfg=cfg,
+                                               rng=np.random.default_rng(5), trackers=()))
+    # one simulation feeds both views: Vanilla-MOT's is the one it would be alone
+    for a, b in zip(seen, alone, strict=True):
+        np.testing.assert_array_equal(a.detections.pos, b.detections.pos)
+    views = {None: seen, "fg_offline": [with_belief(o, "fg_offline") for o in seen]}
     assert [o.frame for o in views[None]] == [o.frame for o in views["fg_offline"]] == frames.tolist()
     n_hidden = {k: 0 for k in views}
     for name, obs in views.items():
@@ -47,9 +54,10 @@ def test_the_smoothers_view_holds_hidden_people_that_vanillas_misses(dense):
 def test_learn_model_fits_one_calibration_per_tracker_and_only_those(dense):
     cfg, scene, train, _ = dense
     m = model_mod.learn_model(train, scene, cfg=cfg, rng=np.random.default_rng(0))
-    assert set(m.tracker_calibrations) == {"fg_offline"}
-    assert m.tracker_calibrations["fg_offline"] != m.calibration
-    assert "calibration for fg_offline" in m.provenance["learned"]
+    assert set(m.tracker_calibrations) == {"fg", "fg_offline"}
+    for name in ("fg", "fg_offline"):
+        assert m.tracker_calibrations[name] != m.calibration
+        assert f"calibration for {name}" in m.provenance["learned"]
     from dataclasses import replace
 
     none = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=()))
@@ -61,6 +69,7 @@ def test_a_run_learns_only_the_tracker_calibrations_its_methods_use():
     from socialfg.learning import for_methods
 
     cfg = load_config(None)
-    assert cfg.imputation.calibrate_trackers == ("fg_offline",)
-    assert for_methods(cfg, ("vanilla", "ties", "fg")).imputation.calibrate_trackers == ()
-    assert for_methods(cfg, ("vanilla", "fg_offline")) is cfg
+    assert cfg.imputation.calibrate_trackers == ("fg", "fg_offline")
+    assert for_methods(cfg, ("vanilla", "ties")).imputation.calibrate_trackers == ()
+    assert for_methods(cfg, ("vanilla", "ties", "fg")).imputation.calibrate_trackers == ("fg",)
+    assert for_methods(cfg, ("vanilla", "fg", "fg_offline")) is cfg
