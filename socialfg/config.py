@@ -197,7 +197,7 @@ class ImputationConfig:
     # trackers whose method gets q fitted on that tracker's own beliefs (calibration, recalibration and gate on
     # simulated robots fed through it): a tracker that holds hidden people leaves fewer to impute; () = none,
     # every method uses the calibration on Vanilla-MOT's view (docs/tuning.md)
-    calibrate_trackers: tuple[str, ...] = ("fg", "fg_offline")
+    calibrate_trackers: tuple[str, ...] = ("fg_offline",)
 
 
 @dataclass(frozen=True)

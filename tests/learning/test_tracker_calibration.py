@@ -2,6 +2,7 @@
 the offline smoother holds people Vanilla-MOT misses, so fewer are left hidden to impute."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,12 +54,12 @@ def test_the_smoothers_view_holds_hidden_people_that_vanillas_misses(dense):
 
 def test_learn_model_fits_one_calibration_per_tracker_and_only_those(dense):
     cfg, scene, train, _ = dense
-    m = model_mod.learn_model(train, scene, cfg=cfg, rng=np.random.default_rng(0))
+    both = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=("fg", "fg_offline")))
+    m = model_mod.learn_model(train, scene, cfg=both, rng=np.random.default_rng(0))
     assert set(m.tracker_calibrations) == {"fg", "fg_offline"}
     for name in ("fg", "fg_offline"):
         assert m.tracker_calibrations[name] != m.calibration
         assert f"calibration for {name}" in m.provenance["learned"]
-    from dataclasses import replace
 
     none = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=()))
     m0 = model_mod.learn_model(train, scene, cfg=none, rng=np.random.default_rng(0))
@@ -69,7 +70,8 @@ def test_a_run_learns_only_the_tracker_calibrations_its_methods_use():
     from socialfg.learning import for_methods
 
     cfg = load_config(None)
-    assert cfg.imputation.calibrate_trackers == ("fg", "fg_offline")
-    assert for_methods(cfg, ("vanilla", "ties")).imputation.calibrate_trackers == ()
-    assert for_methods(cfg, ("vanilla", "ties", "fg")).imputation.calibrate_trackers == ("fg",)
-    assert for_methods(cfg, ("vanilla", "fg", "fg_offline")) is cfg
+    assert cfg.imputation.calibrate_trackers == ("fg_offline",)
+    assert for_methods(cfg, ("vanilla", "ties", "fg")).imputation.calibrate_trackers == ()
+    assert for_methods(cfg, ("vanilla", "fg_offline")) is cfg
+    both = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=("fg", "fg_offline")))
+    assert for_methods(both, ("vanilla", "ties", "fg")).imputation.calibrate_trackers == ("fg",)
