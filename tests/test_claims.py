@@ -74,7 +74,7 @@ def test_validation_split_evaluates_robots_of_the_validation_part_only(tmp_path)
 def test_offline_smoother_beats_the_online_fg_tracker_on_a_dense_run(tmp_path):
     """README, offline smoothing: fg_offline's IDF1 above fg's on a dense uni-directional run (the
     README table has +6 to +11 points there; the bound here leaves room for 2 robots' noise), and its
-    occupancy MSE below fg's (0.132 against 0.259 x vanilla on uo-300 there)."""
+    occupancy MSE below fg's (0.141 against 0.259 x vanilla on uo-300 there)."""
     cfg = load_config(None, {"evaluation.max_frames": 8, "imputation.hypotheses": 2})
     scene = load_scene(RAW / "HERMES/Corridor-1D/uo-300-300-300.txt", cfg=cfg.data)
     res = evaluate(scene, cfg=cfg, methods=("vanilla", "fg", "fg_offline"), n_robots=2, cache_dir=tmp_path / "cache")

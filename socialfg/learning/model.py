@@ -126,6 +126,13 @@ class _CalibrationData:
     rng: np.random.Generator | None = None  # what the gate's fit draws from (after the samples')
     walks: list = None  # the walkable prior of each kept frame (None = the model's)
 
+    def extend(self, other: "_CalibrationData") -> None:
+        """Append ``other``'s samples, frames and walkable priors (pooling scenes); ``rng`` stays."""
+        self.feats += other.feats
+        self.labels += other.labels
+        self.frames += other.frames
+        self.walks += other.walks
+
 
 def _robot_observations(train: Trajectories, scene: Scene, robot_id: int, frames, ties: TieModel, *, cfg: Config,
                         rng: np.random.Generator, trackers: Sequence[str]):
@@ -355,10 +362,7 @@ def _pooled_fit(scenes: Sequence[Scene], trains: Sequence[Trajectories], vals: S
             per_view = _calibration_data(part, scene, ties, walk, cfg=cfg, rng=rp, progress=progress,
                                          robot_offset=i * ROBOT_ID_STRIDE, trackers=views[1:])
             for view, d in per_view.items():
-                into[view].feats += d.feats
-                into[view].labels += d.labels
-                into[view].frames += d.frames
-                into[view].walks += d.walks
+                into[view].extend(d)
     fits = {None: _fit(data[None], ties, None, cfg=cfg, rng=gate_rng, held_out=held[None])}
     # spawned after Vanilla-MOT's fit has drawn its children, so that its draws stay as with no tracker
     for v, r in zip(views[1:], gate_rng.spawn(len(views) - 1)):
