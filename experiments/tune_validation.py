@@ -40,7 +40,10 @@ def method_row(summary: dict, methods) -> dict:
     """The gate and, per method after ``vanilla``, its MSE ratio to vanilla, hidden recall /
     precision and virtual agents per hypothesis, rounded for a JSON line."""
     m = summary["methods"]
-    row: dict = {"gate": summary["model"]["calibration"]["gate_min_density"]}
+    calib = summary["model"]["calibration"]
+    row: dict = {"gate": calib["gate_min_density"]}
+    if calib.get("draw_min_q") is not None:  # the model's own draw floor (imputation.fit_draw_min_q)
+        row["floor"] = calib["draw_min_q"]
     for meth in methods[1:]:
         prec = m[meth]["hidden_precision"]
         row[meth] = {"ratio": round(m[meth]["mse"] / m["vanilla"]["mse"], 3),

@@ -68,7 +68,7 @@ def model_source(path: str | Path | None, model: SocialModel | None,
         out.update(r_edges_m=[float(t.r_edges[0]), float(t.r_edges[-1]), len(t.r_edges) - 1],
                    theta_bins=len(t.theta_edges) - 1, n_strong=int(t.n_strong), n_absent=int(t.n_absent),
                    calibration={"a": c.a, "b": c.b, "gate_min_density": c.gate_min_density,
-                                "context": list(c.context)},
+                                "context": list(c.context), "draw_min_q": c.draw_min_q},
                    provenance=model.provenance)
         run = used if used is not None else model
         out["walkable"] = ("the model's" if model.walkable is not None else
@@ -174,7 +174,8 @@ def learn_ties(scene: Scene, *, cfg: Config, out: str | Path,
             "n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent, "entropy": ent,
             "calibration": {"a": model.calibration.a, "b": model.calibration.b,
                             "context": list(model.calibration.context),
-                            "gate_min_density": model.calibration.gate_min_density},
+                            "gate_min_density": model.calibration.gate_min_density,
+                            "draw_min_q": model.calibration.draw_min_q},  # None: the config's
             "provenance": model.provenance}
     written = [out / "model.npz", write_json(out / "ties.json", info)]
     matplotlib.use("Agg")

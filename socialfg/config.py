@@ -173,6 +173,8 @@ class ImputationConfig:
     eps_s: float = 0.5  # paper: 50 %
     r_s_m: float = 2.0  # paper
     draw_min_q: float = 0.5  # cells with q at or below it are not drawn (chosen on validation, docs/tuning.md); 0 = the paper
+    # choose per model, with its gate on its validation robots, between draw_min_q and the paper's 0 (docs/choices.md)
+    fit_draw_min_q: bool = False
     r_nav_m: float = 8.0  # paper silent; choice: the LiDAR range (the whole sensed neighbourhood)
     hypotheses: int = 10
     max_virtual: int = 40
@@ -276,6 +278,9 @@ class OfflineConfig:
     tracklet_max_miss_s: float = 0.3  # s, first pass: short, pure tracklets to measure the flow from (not tuned)
     tracklet_max_in_view_s: float = 0.5  # s, ends after this long predicted in seen-free space (0.25: -1.0, 1: -0.2)
     init_vel_std_mps: float = 1.0  # m/s, velocity std of a new tracklet (a walking speed; not tuned)
+    merge_radius_m: float = 0.0  # m, two live tracklets both seen lately and predicted this close are one person
+    # (smoother_tracklets.merge_duplicates; 0 = off)
+    merge_speed_mps: float = 0.5  # m/s, ... and whose velocities differ by less than this (a walker passing a post stays)
     weak_score: float = 1.0  # detections scoring in [weak_score, detection.score_threshold) may extend a tracklet,
     # never start one (pipeline.smoother_tracklets.extend_with_weak); at or above the threshold: none
     flow_passes: int = 2  # passes after the first, coasting with the previous pass's flow (0: -6.8; 1: -0.4 at sigma 0.1)

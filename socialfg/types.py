@@ -494,6 +494,9 @@ class Calibration:
             (:mod:`socialfg.imputation.gate`); 0 = always impute, ``inf`` = never.
         context: coefficients of the context features of a cell in the logit, in the order of
             ``socialfg.imputation.occupancy.CONTEXT_FEATURES``; empty = none (the paper's q).
+        draw_min_q: Alg. 1's draw floor chosen with the gate (``imputation.fit_draw_min_q``):
+            cells with q at or below it are not drawn; None = the config's
+            ``imputation.draw_min_q``.
     """
 
     a: float = 1.0
@@ -503,6 +506,7 @@ class Calibration:
     kernel_sigma_m: float = 0.5
     gate_min_density: float = 0.0
     context: tuple[float, ...] = ()
+    draw_min_q: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -601,9 +605,12 @@ TRACKER_CALIB_SEP = "__"  # a tracker's calibration arrays in a model file: cali
 
 
 def _calibration_arrays(c: Calibration, suffix: str) -> dict:
-    return {f"calib{suffix}": np.array([c.a, c.b, c.label_radius_m, c.kernel_sigma_m, c.gate_min_density]),
-            f"calib_target{suffix}": np.array(c.target),
-            f"calib_context{suffix}": np.asarray(c.context, dtype=np.float64)}
+    out = {f"calib{suffix}": np.array([c.a, c.b, c.label_radius_m, c.kernel_sigma_m, c.gate_min_density]),
+           f"calib_target{suffix}": np.array(c.target),
+           f"calib_context{suffix}": np.asarray(c.context, dtype=np.float64)}
+    if c.draw_min_q is not None:  # a model without its own floor writes no array: older readers load it
+        out[f"calib_floor{suffix}"] = np.array(float(c.draw_min_q))
+    return out
 
 
 def _calibration_from(z, suffix: str) -> Calibration:
@@ -612,4 +619,5 @@ def _calibration_from(z, suffix: str) -> Calibration:
     gate = calib[4] if len(calib) > 4 else 0.0  # files written before the gate
     target = str(z[f"calib_target{suffix}"])
     context = tuple(float(v) for v in z[f"calib_context{suffix}"]) if f"calib_context{suffix}" in z else ()
-    return Calibration(a, b, rad, target, sig, gate, context)
+    floor = float(z[f"calib_floor{suffix}"]) if f"calib_floor{suffix}" in z else None  # files before the fitted floor
+    return Calibration(a, b, rad, target, sig, gate, context, floor)

@@ -1,4 +1,6 @@
 """Plain data types: validation and the .npz round trip of a learned social model."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -37,6 +39,21 @@ def test_tracker_calibrations_roundtrip_and_are_used_by_their_tracker_only(tmp_p
     old = SocialModel(ties, own)  # a file written before tracker calibrations
     old.save(tmp_path / "old.npz")
     assert SocialModel.load(tmp_path / "old.npz").tracker_calibrations == {}
+
+
+def test_a_fitted_draw_floor_roundtrips_and_a_model_without_one_loads_none(tmp_path):
+    r, t = np.linspace(0, 5, 21), np.linspace(-np.pi, np.pi, 37)
+    rng = np.random.default_rng(2)
+    ties = TieModel(r, t, rng.random((20, 36)), rng.random((20, 36)), 1.0, 10, 20)
+    own = Calibration(0.3, -1.2, 0.5, "kernel", 0.5, 0.07, (0.2,), draw_min_q=0.0)
+    off = Calibration(0.4, -2.0, 0.5, "kernel", 0.5, 0.09, (0.1,), draw_min_q=0.5)
+    SocialModel(ties, own, tracker_calibrations={"fg_offline": off}).save(tmp_path / "m.npz")
+    back = SocialModel.load(tmp_path / "m.npz")
+    assert back.calibration.draw_min_q == 0.0 and back.tracker_calibrations["fg_offline"].draw_min_q == 0.5
+    SocialModel(ties, replace(own, draw_min_q=None)).save(tmp_path / "none.npz")
+    with np.load(tmp_path / "none.npz") as z:
+        assert "calib_floor" not in z.files  # the file an older reader knows
+    assert SocialModel.load(tmp_path / "none.npz").calibration.draw_min_q is None
 
 
 def test_bad_model_file(tmp_path):

@@ -63,6 +63,13 @@ def scene_digest(scene: Scene) -> str:
     return d.hex()
 
 
+def _calibration_values(c) -> list:
+    """The numbers of a :class:`~socialfg.types.Calibration` a result depends on (the floor only when
+    the model has its own, so that models without one keep their digest)."""
+    out = [c.a, c.b, c.label_radius_m, c.kernel_sigma_m, c.gate_min_density, c.target, list(c.context)]
+    return out if c.draw_min_q is None else [*out, float(c.draw_min_q)]
+
+
 def model_digest(model: SocialModel | None, pcf_model: Any = None) -> str:
     """Every array and number of the social model that a result can depend on (not its provenance)."""
     d = _Digest()
@@ -70,8 +77,9 @@ def model_digest(model: SocialModel | None, pcf_model: Any = None) -> str:
         t, c = model.ties, model.calibration
         for a in (t.r_edges, t.theta_edges, t.strong, t.absent):
             d.array(a)
-        d.value([t.padding, t.n_strong, t.n_absent, c.a, c.b, c.label_radius_m, c.kernel_sigma_m,
-                 c.gate_min_density, c.target, list(c.context)])
+        d.value([t.padding, t.n_strong, t.n_absent, *_calibration_values(c)])
+        for name in sorted(model.tracker_calibrations):  # fg_offline's results depend on its own calibration
+            d.value([name, *_calibration_values(model.tracker_calibrations[name])])
         if model.walkable is not None:
             w = model.walkable
             d.array(w.grid.origin).value(float(w.grid.cells_per_m)).array(w.mask)

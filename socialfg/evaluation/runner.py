@@ -474,6 +474,7 @@ def _assemble(scene: Scene, cfg: Config, methods: tuple[str, ...], model: Social
                                   "context": list(model.calibration.context),
                                   "gate_min_density": (model.calibration.gate_min_density
                                                        if np.isfinite(model.calibration.gate_min_density) else None),
+                                  "draw_min_q": model.calibration.draw_min_q,  # None: the config's
                                   "target": model.calibration.target,
                                   "label_radius_m": model.calibration.label_radius_m}},
         "per_robot": per_robot,

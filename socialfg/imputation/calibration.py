@@ -154,7 +154,7 @@ def recalibrate(calibration: Calibration, features: NDArray, labels: NDArray) ->
     return Calibration(alpha * calibration.a, alpha * calibration.b + beta, calibration.label_radius_m,
                        calibration.target, calibration.kernel_sigma_m,
                        context=tuple(alpha * c for c in calibration.context),
-                       gate_min_density=calibration.gate_min_density)
+                       gate_min_density=calibration.gate_min_density, draw_min_q=calibration.draw_min_q)
 
 
 def calibration_samples(detections: Detections, communities: Communities, blind: BlindSpotGrid,

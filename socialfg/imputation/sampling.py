@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,7 +103,8 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
       the local-maximum search (radius ``cfg.r_s_m``) may leave the disk, and a tie in q within
       1e-12 goes to the cell first in that order;
     * at most ``cfg.max_virtual`` virtual agents per hypothesis;
-    * with ``cfg.draw_min_q`` > 0 (not the paper, which is 0; default 0.5) only cells with q above it are drawn
+    * with ``cfg.draw_min_q`` > 0 (not the paper, which is 0; default 0.5; ``calibration.draw_min_q``
+      instead when the model has its own, :func:`socialfg.learning.model.fit_training_gate`) only cells with q above it are drawn
       (a precision-first draw: the paper draws from every cell in proportion to q, so most agents
       land where q is small even while the loop runs on q's maximum above ``eps_s``);
     * within a hypothesis q is only kept up to date within ``r_nav + r_s`` of the robot (the
@@ -141,6 +143,8 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     robot_pos = np.asarray(robot_pos, dtype=np.float64).reshape(-1)
     if robot_pos.shape != (2,):
         raise ShapeError(f"impute: robot_pos must have shape (2,), found {robot_pos.shape}")
+    if calibration.draw_min_q is not None:  # the model's own floor, chosen with its gate
+        cfg = replace(cfg, draw_min_q=calibration.draw_min_q)
     grid = blind.grid
     h, w = grid.shape
     # Alg. 1, lines 1-4 (ties, communities, territories, velocities) are the caller's inputs.

@@ -14,9 +14,11 @@ Vanilla-MOT misses, so fewer are left to impute): ``SocialModel.tracker_calibrat
 """
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import logging
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -134,6 +136,17 @@ class _CalibrationData:
         self.walks += other.walks
 
 
+#: The tracker views in the order of their random streams (:func:`_view_streams`): fixed, so that
+#: calibrating one more view leaves every other view's draws as they were; a new view goes last.
+VIEW_STREAMS = ("fg_offline", "fg")
+
+
+def _view_streams(rng: np.random.Generator) -> dict[str, np.random.Generator]:
+    """One child of ``rng`` per tracker view of :data:`VIEW_STREAMS`, keyed by its name (not by its
+    place in ``imputation.calibrate_trackers``)."""
+    return dict(zip(VIEW_STREAMS, rng.spawn(len(VIEW_STREAMS))))
+
+
 def _robot_observations(train: Trajectories, scene: Scene, robot_id: int, frames, ties: TieModel, *, cfg: Config,
                         rng: np.random.Generator, trackers: Sequence[str]):
     """One simulated robot's frames as the robot believes them: Vanilla-MOT's view in
@@ -165,7 +178,8 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
     from socialfg.pipeline.frame import with_belief
 
     r_pick, r_sim, r_sub = rng.spawn(3)
-    subs = dict(zip([None, *trackers], [r_sub, *rng.spawn(len(trackers))]))
+    streams = _view_streams(rng)
+    subs = {None: r_sub, **{t: streams[t] for t in trackers}}
     out = {view: _CalibrationData([], [], [], r, []) for view, r in subs.items()}
     elig = eligible_agents(train, min_duration_s=cfg.evaluation.min_robot_duration_s)
     if len(elig) == 0:
@@ -216,34 +230,57 @@ def _fit(data: _CalibrationData, ties: TieModel, walk: WalkableMap | None, *, cf
     gate_data = held_out if held_out is not None and held_out.frames else data
     if cfg.imputation.recalibrate and gate_data is not data and gate_data.feats:
         calib = recalibrate(calib, np.concatenate(gate_data.feats, axis=0), np.concatenate(gate_data.labels))
-    gate = fit_training_gate(gate_data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg,
+    return fit_training_gate(gate_data.frames, SocialModel(ties, calib, walk), tie_lookup(ties, cfg), cfg=cfg,
                              rng=rng, walks=gate_data.walks)
-    return replace(calib, gate_min_density=gate)
 
 
 def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialModel, lookup: TieLookup, *,
-                      cfg: Config, rng: np.random.Generator, walks: list | None = None) -> float:
-    """The gate's density threshold from the MSE gain of imputing on training frames (imputation.gate);
+                      cfg: Config, rng: np.random.Generator, walks: list | None = None) -> Calibration:
+    """``model.calibration`` with the gate's density threshold fitted from the MSE gain of imputing on
+    ``frames`` (imputation.gate) and, with ``imputation.fit_draw_min_q``, Alg. 1's draw floor chosen with it.
+
     ``frames`` are (simulated robot, frame) pairs: the robot is the unit of the confidence bound;
-    ``walks`` the walkable prior of each frame (default: the model's)."""
+    ``walks`` the walkable prior of each frame (default: the model's).
+
+    The floor (beyond the paper, docs/choices.md): with ``fit_draw_min_q`` the gate is fitted once
+    with the configured ``draw_min_q`` and once with the paper's draw (floor 0) on the same frames and
+    the same draws, and the floor whose gate gains most in total on these frames is the model's
+    (``Calibration.draw_min_q``); a tie keeps the configured one. Why: a pooled model's q is less
+    confident on a recording it did not learn, few cells clear the configured floor there, and its
+    gain shrinks; the model's own validation robots say which draw pays for it.
+    """
     sigma = cfg.evaluation.kernel_sigma_m
     icfg = replace(cfg, imputation=replace(cfg.imputation, hypotheses=GATE_HYPOTHESES))
-    dens, gain, robots = [], [], []
     walks = walks if walks else [model.walkable] * len(frames)
     rngs = rng.spawn(len(frames) + 1)  # one per frame, the last for the gate's sign flips
-    for (rid, obs), r, walk in zip(frames, rngs, walks):
-        robots.append(rid)
-        grid = obs.blind.grid
-        pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
-        mse0 = occupancy_mse(pi, occupancy_kde(obs.detections.pos, grid, sigma_m=sigma))
-        m = model if walk is model.walkable else replace(model, walkable=walk)
-        _, _, hyps = impute_frame(obs, m, lookup, cfg=icfg, rng=r, gate=False)
-        mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]), grid,
-                                                         sigma_m=sigma)) for h in hyps])
-        dens.append(detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m))
-        gain.append(mse0 - mse1)
-    strata = np.asarray(robots) // ROBOT_ID_STRIDE if cfg.imputation.gate_per_source else None
-    return fit_gate(np.asarray(dens), np.asarray(gain), np.asarray(robots), rng=rngs[-1], strata=strata)
+    robots = np.asarray([rid for rid, _ in frames])
+    dens = np.asarray([detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m)
+                       for _, obs in frames])
+    strata = robots // ROBOT_ID_STRIDE if cfg.imputation.gate_per_source else None
+    floors = [None, 0.0] if cfg.imputation.fit_draw_min_q and cfg.imputation.draw_min_q > 0.0 else [None]
+    best: tuple[float, float, float | None] | None = None  # (total gain above the gate, gate, floor)
+    for floor in floors:
+        # the same draws for every floor (common random numbers): the choice sees the floor, not the draw
+        frame_rngs = [copy.deepcopy(r) for r in rngs] if len(floors) > 1 else rngs
+        calib = replace(model.calibration, draw_min_q=floor)
+        gain = np.empty(len(frames))
+        for i, ((_, obs), r, walk) in enumerate(zip(frames, frame_rngs, walks)):
+            grid = obs.blind.grid
+            pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
+            mse0 = occupancy_mse(pi, occupancy_kde(obs.detections.pos, grid, sigma_m=sigma))
+            m = replace(model, calibration=calib, walkable=walk)
+            _, _, hyps = impute_frame(obs, m, lookup, cfg=icfg, rng=r, gate=False)
+            mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]), grid,
+                                                             sigma_m=sigma)) for h in hyps])
+            gain[i] = mse0 - mse1
+        gate = fit_gate(dens, gain, robots, rng=frame_rngs[-1], strata=strata)
+        total = float(gain[dens >= gate].sum()) if np.isfinite(gate) else -math.inf
+        if best is None or total > best[0]:
+            best = (total, gate, floor)
+    _, gate, floor = best
+    if floor is None and len(floors) > 1:
+        floor = cfg.imputation.draw_min_q  # chosen, so the model carries it (a closed gate carries none)
+    return replace(model.calibration, gate_min_density=gate, draw_min_q=floor if np.isfinite(gate) else None)
 
 
 def for_methods(cfg: Config, methods: Sequence[str]) -> Config:
@@ -365,8 +402,9 @@ def _pooled_fit(scenes: Sequence[Scene], trains: Sequence[Trajectories], vals: S
                 into[view].extend(d)
     fits = {None: _fit(data[None], ties, None, cfg=cfg, rng=gate_rng, held_out=held[None])}
     # spawned after Vanilla-MOT's fit has drawn its children, so that its draws stay as with no tracker
-    for v, r in zip(views[1:], gate_rng.spawn(len(views) - 1)):
-        fits[v] = _fit(data[v], ties, None, cfg=cfg, rng=r, held_out=held[v])
+    streams = _view_streams(gate_rng)
+    for v in views[1:]:
+        fits[v] = _fit(data[v], ties, None, cfg=cfg, rng=streams[v], held_out=held[v])
     return fits
 
 

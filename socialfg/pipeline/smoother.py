@@ -123,7 +123,8 @@ class OfflineSmoother:
                                         init_vel_std=o.init_vel_std_mps, gate_chi2=o.tracklet_gate_chi2,
                                         max_miss_s=o.flow_max_miss_s if n else o.tracklet_max_miss_s,
                                         max_miss_in_view_s=o.tracklet_max_in_view_s, seen_free=view.seen_free,
-                                        flow=coasting, weak=weak)
+                                        flow=coasting, weak=weak, merge_radius_m=o.merge_radius_m,
+                                        merge_speed_mps=o.merge_speed_mps)
             if n == 0 and progress is not None:
                 for _ in steps:
                     progress(1)

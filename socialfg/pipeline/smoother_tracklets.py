@@ -99,7 +99,8 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
                     init_vel_std: float, gate_chi2: float, max_miss_s: float, max_miss_in_view_s: float = np.inf,
                     seen_free: Callable[[int, NDArray], NDArray] | None = None,
                     flow: Callable[[int, NDArray, NDArray], NDArray] | None = None,
-                    weak: Sequence[NDArray] | None = None) -> list[Tracklet]:
+                    weak: Sequence[NDArray] | None = None, merge_radius_m: float = 0.0,
+                    merge_speed_mps: float = 0.5) -> list[Tracklet]:
     """The forward pass (module docstring).
 
     Args:
@@ -119,6 +120,8 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
         weak: T arrays (W_k, 2) of weak detections (scored below the threshold): after the
             detections are assigned, a live tracklet left unmatched may take one of them
             (:func:`extend_with_weak`); a weak detection never starts a tracklet. None: none.
+        merge_radius_m: live tracklets that are one person are merged before each assignment
+            (:func:`merge_duplicates`, velocities closer than ``merge_speed_mps``); 0: never.
     Returns:
         The tracklets, in order of birth, with ``start``/``start_cov`` still unset (zeros; see
         :func:`backward_start_states`).
@@ -138,6 +141,11 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
                 if len(c):
                     x[c, 2:] = flow(k - 1, x[c, :2], x[c, 2:])
             x, p = predict(x, p, float(t - times[k - 1]), model=_CV, q=qc)
+        if merge_radius_m > 0 and len(x) > 1:
+            keep = merge_duplicates(x, last_t, owner, members, radius_m=merge_radius_m, speed_mps=merge_speed_mps,
+                                    now=float(t),
+                                    recent_s=2.0 * float(t - times[k - 1]))
+            x, p, owner, last_t, in_view = x[keep], p[keep], owner[keep], last_t[keep], in_view[keep]
         pairs, free_t, free_d = assign(x[:, :2], p[:, :2, :2] + r, z, gate_chi2=gate_chi2)
         if len(pairs):
             i, j = pairs[:, 0], pairs[:, 1]
@@ -169,10 +177,52 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             in_view = np.concatenate([in_view, np.zeros(len(free_d))])
     out = []
     for m, xe, pe in zip(members, end_x, end_p):
+        if not m:  # merged into another tracklet (merge_duplicates)
+            continue
         steps = np.array([s for s, _ in m], dtype=np.int64)
         zz = np.array([zj for _, zj in m], dtype=np.float64).reshape(-1, 2)
         out.append(Tracklet(steps, zz, np.zeros(4), np.zeros((4, 4)), xe, pe))
     return out
+
+
+def merge_duplicates(x: NDArray, last_t: NDArray, owner: NDArray, members: list, *, radius_m: float,
+                     speed_mps: float, now: float, recent_s: float) -> NDArray:
+    """Merge live tracklets that are one person; returns the filters to keep (bool mask over ``x``).
+
+    Two filters are one person when both had a detection within ``recent_s`` before ``now``, their
+    predicted positions are closer than ``radius_m`` and their velocities differ by less than
+    ``speed_mps`` (a walker passing a post, or two people crossing, do not merge): two
+    people's bodies cannot stand that close at one velocity, and two tracklets on one person take its detections in turn (each coasting through the
+    other's scans), so both survive and the smoother would keep two tracks of one person (seen on
+    the real bags: one person's track and a second, bridged, 0.0-0.1 m from it for 20 scans).
+    Choice: the tracklet with more detections keeps its filter; the other's detections join it
+    (where both have one at a step, their mean: the person between the two legs), and the other
+    tracklet ends empty (dropped from the output). Pairs are taken closest first, each filter in
+    at most one merge per scan.
+    """
+    keep = np.ones(len(x), bool)
+    recent = np.flatnonzero(now - last_t <= recent_s + 1e-9)
+    if len(recent) < 2:
+        return keep
+    d = np.linalg.norm(x[recent, None, :2] - x[None, recent, :2], axis=-1)
+    dv = np.linalg.norm(x[recent, None, 2:] - x[None, recent, 2:], axis=-1)
+    iu, ju = np.triu_indices(len(recent), k=1)
+    close = (d[iu, ju] < radius_m) & (dv[iu, ju] < speed_mps)
+    for a, b in sorted(zip(recent[iu[close]].tolist(), recent[ju[close]].tolist()),
+                       key=lambda ab: float(np.linalg.norm(x[ab[0], :2] - x[ab[1], :2]))):
+        if not (keep[a] and keep[b]):
+            continue
+        ka, kb = int(owner[a]), int(owner[b])
+        if len(members[kb]) > len(members[ka]):
+            a, b, ka, kb = b, a, kb, ka
+        by_step: dict[int, list] = {}
+        for s_, z in members[ka] + members[kb]:
+            by_step.setdefault(s_, []).append(z)
+        members[ka] = [(s_, np.mean(zs, axis=0)) for s_, zs in sorted(by_step.items())]
+        members[kb] = []
+        last_t[a] = max(last_t[a], last_t[b])
+        keep[b] = False
+    return keep
 
 
 def _record(members: list, end_x: list, end_p: list, k: int, owners: NDArray, z: NDArray, x: NDArray,

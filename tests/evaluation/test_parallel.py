@@ -126,6 +126,12 @@ def test_cache_key_covers_contents_not_paths(setup, tmp_path):
     t = model.ties
     other = replace(model, ties=replace(t, strong=t.strong * 0.5))
     assert rcache.run_key(cfg, methods=("vanilla", "ties"), scene=scene, model=other) != key
+    # a tracker's own calibration, or a fitted draw floor, is part of the model too
+    c = model.calibration
+    with_view = replace(model, tracker_calibrations={"fg_offline": replace(c, a=c.a * 2)})
+    assert rcache.run_key(cfg, methods=("vanilla", "ties"), scene=scene, model=with_view) != key
+    floored = replace(model, calibration=replace(c, draw_min_q=0.0))
+    assert rcache.run_key(cfg, methods=("vanilla", "ties"), scene=scene, model=floored) != key
     # the config, the methods, the detector checkpoint
     assert rcache.run_key(replace(cfg, seed=4), methods=("vanilla", "ties"), scene=scene, model=model) != key
     assert rcache.run_key(cfg, methods=("vanilla",), scene=scene, model=model) != key

@@ -78,3 +78,26 @@ def test_a_draw_floor_places_every_agent_where_q_was_above_it(dense_obs):
                 unfloored = max(unfloored, worst)
     assert placed > 0
     assert unfloored > np.log(1.0 / floor)  # without the floor agents did land below it
+
+
+def test_a_models_own_draw_floor_overrides_the_configured_one(dense_obs):
+    """Calibration.draw_min_q (fitted with the gate, imputation.fit_draw_min_q) is the floor Alg. 1
+    uses; None leaves the config's: a model floored at 0.75 under a config of 0 draws exactly what the
+    config 0.75 draws, and differs from the config's 0."""
+    cfg, model, obs = dense_obs
+    lookup = tie_lookup(model.ties, cfg)
+    o = obs[0]
+    det = o.detections
+    comm = build_communities(det.pos, det.vel, o.strong, o.blind.grid, cfg=cfg.communities)
+
+    def draw(calib, d_min):
+        icfg = dataclasses.replace(cfg.imputation, gate=False, draw_min_q=d_min)
+        _, hyps = impute(det, comm, o.blind, lookup, calib, robot_pos=o.robot_pos, cfg=icfg,
+                         rng=np.random.default_rng(5))
+        return np.concatenate([h.pos for h in hyps])
+
+    own = dataclasses.replace(model.calibration, draw_min_q=0.75)
+    floored = draw(own, 0.0)
+    np.testing.assert_array_equal(floored, draw(dataclasses.replace(model.calibration, draw_min_q=None), 0.75))
+    unfloored = draw(dataclasses.replace(model.calibration, draw_min_q=None), 0.0)
+    assert len(floored) > 0 and not (floored.shape == unfloored.shape and np.array_equal(floored, unfloored))

@@ -64,6 +64,11 @@ def test_learn_model_fits_one_calibration_per_tracker_and_only_those(dense):
     none = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=()))
     m0 = model_mod.learn_model(train, scene, cfg=none, rng=np.random.default_rng(0))
     assert m0.tracker_calibrations == {} and m0.calibration == m.calibration  # Vanilla's fit is untouched
+    # each view draws from a stream keyed by its name: the smoother's calibration is the same with or
+    # without the fg view beside it (model.VIEW_STREAMS)
+    alone = replace(cfg, imputation=replace(cfg.imputation, calibrate_trackers=("fg_offline",)))
+    m1 = model_mod.learn_model(train, scene, cfg=alone, rng=np.random.default_rng(0))
+    assert m1.tracker_calibrations["fg_offline"] == m.tracker_calibrations["fg_offline"]
 
 
 def test_a_run_learns_only_the_tracker_calibrations_its_methods_use():
