@@ -278,9 +278,11 @@ class OfflineConfig:
     tracklet_max_miss_s: float = 0.3  # s, first pass: short, pure tracklets to measure the flow from (not tuned)
     tracklet_max_in_view_s: float = 0.5  # s, ends after this long predicted in seen-free space (0.25: -1.0, 1: -0.2)
     init_vel_std_mps: float = 1.0  # m/s, velocity std of a new tracklet (a walking speed; not tuned)
-    merge_radius_m: float = 0.0  # m, two live tracklets both seen lately and predicted this close are one person
-    # (smoother_tracklets.merge_duplicates; 0 = off)
-    merge_speed_mps: float = 0.5  # m/s, ... and whose velocities differ by less than this (a walker passing a post stays)
+    merge_radius_m: float = 0.2  # m, two live tracklets both seen lately and predicted this close are one person
+    # (smoother_tracklets.merge_duplicates; 0 = off: -3.5; at speed 0.5, against 0.2: 0: -2.8, 0.12: -1.4, 0.16: -0.5,
+    # 0.25: -1.1, 0.35: -7.8)
+    merge_speed_mps: float = 1.0  # m/s, ... whose velocities differ by less than this (0.3: -1.6, 0.5: -0.8, 2: +0.2,
+    # none: +0.2, within noise; 1 keeps a walker passing a post apart)
     weak_score: float = 1.0  # detections scoring in [weak_score, detection.score_threshold) may extend a tracklet,
     # never start one (pipeline.smoother_tracklets.extend_with_weak); at or above the threshold: none
     flow_passes: int = 2  # passes after the first, coasting with the previous pass's flow (0: -6.8; 1: -0.4 at sigma 0.1)

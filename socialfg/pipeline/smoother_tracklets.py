@@ -100,7 +100,7 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
                     seen_free: Callable[[int, NDArray], NDArray] | None = None,
                     flow: Callable[[int, NDArray, NDArray], NDArray] | None = None,
                     weak: Sequence[NDArray] | None = None, merge_radius_m: float = 0.0,
-                    merge_speed_mps: float = 0.5) -> list[Tracklet]:
+                    merge_speed_mps: float = 1.0) -> list[Tracklet]:
     """The forward pass (module docstring).
 
     Args:
