@@ -71,12 +71,15 @@ def test_validation_split_evaluates_robots_of_the_validation_part_only(tmp_path)
     assert not frames & set(test.frame.tolist())
 
 
-def test_offline_smoother_beats_the_online_fg_tracker_on_a_dense_run(tmp_path):
-    """README, offline smoothing: fg_offline's IDF1 above fg's on a dense uni-directional run (the
-    README table has +6 to +11 points there; the bound here leaves room for 2 robots' noise), and its
-    occupancy MSE below fg's (0.141 against 0.259 x vanilla on uo-300 there)."""
+@pytest.mark.parametrize("run", ["Corridor-1D/uo-300-300-300", "Corridor-2D/bo-360-090-090"])
+def test_offline_smoother_beats_the_online_fg_tracker_on_a_dense_run(tmp_path, run):
+    """README, offline smoothing: fg_offline's IDF1 above fg's on a dense uni-directional and the
+    dense bidirectional run (the README table has +5.0 to +9.6 points there; the bound here leaves
+    room for 2 robots' noise: on bo-090 these robots give +4.3 with the merge of duplicate tracklets
+    and +2.2 without it), and its occupancy MSE below fg's (0.143 against 0.259 x vanilla on uo-300,
+    0.543 against 0.618 on bo-090 there)."""
     cfg = load_config(None, {"evaluation.max_frames": 8, "imputation.hypotheses": 2})
-    scene = load_scene(RAW / "HERMES/Corridor-1D/uo-300-300-300.txt", cfg=cfg.data)
+    scene = load_scene(RAW / "HERMES" / f"{run}.txt", cfg=cfg.data)
     res = evaluate(scene, cfg=cfg, methods=("vanilla", "fg", "fg_offline"), n_robots=2, cache_dir=tmp_path / "cache")
     tr = res.summary["tracking"]
     assert tr["fg_offline"]["idf1"] > tr["fg"]["idf1"] + 0.03, tr
