@@ -332,7 +332,8 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", default=None)
     p.add_argument("--cache", default="/tmp/socialfg_dev_offline")
-    p.add_argument("--set", nargs="*", default=[], help="OfflineConfig overrides, name=value")
+    p.add_argument("--set", nargs="+", action="extend", default=[],
+                   help="OfflineConfig overrides, name=value (several after one --set, or --set repeated)")
     p.add_argument("--out", default=None, help="write the scores as JSON here")
     p.add_argument("--hota", action="store_true", help="also HOTA / DetA / AssA (trackeval)")
     args = p.parse_args(argv)
