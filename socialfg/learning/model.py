@@ -257,29 +257,29 @@ def fit_training_gate(frames: list[tuple[int, FrameObservation]], model: SocialM
     dens = np.asarray([detected_density(obs.detections.pos, obs.robot_pos, r_nav_m=cfg.imputation.r_nav_m)
                        for _, obs in frames])
     strata = robots // ROBOT_ID_STRIDE if cfg.imputation.gate_per_source else None
-    floors = [None, 0.0] if cfg.imputation.fit_draw_min_q and cfg.imputation.draw_min_q > 0.0 else [None]
+    # what no floor changes, once per frame: the true occupancy and the detections' own MSE
+    truth = [occupancy_kde(obs.gt_pos, obs.blind.grid, sigma_m=sigma) for _, obs in frames]
+    mse0 = [occupancy_mse(pi, occupancy_kde(obs.detections.pos, obs.blind.grid, sigma_m=sigma))
+            for pi, (_, obs) in zip(truth, frames)]
+    fitting = cfg.imputation.fit_draw_min_q and cfg.imputation.draw_min_q > 0.0
+    floors = [cfg.imputation.draw_min_q, 0.0] if fitting else [None]  # None: the config's, as without the fit
     best: tuple[float, float, float | None] | None = None  # (total gain above the gate, gate, floor)
     for floor in floors:
         # the same draws for every floor (common random numbers): the choice sees the floor, not the draw
-        frame_rngs = [copy.deepcopy(r) for r in rngs] if len(floors) > 1 else rngs
+        frame_rngs = [copy.deepcopy(r) for r in rngs] if fitting else rngs
         calib = replace(model.calibration, draw_min_q=floor)
         gain = np.empty(len(frames))
-        for i, ((_, obs), r, walk) in enumerate(zip(frames, frame_rngs, walks)):
-            grid = obs.blind.grid
-            pi = occupancy_kde(obs.gt_pos, grid, sigma_m=sigma)
-            mse0 = occupancy_mse(pi, occupancy_kde(obs.detections.pos, grid, sigma_m=sigma))
+        for i, ((_, obs), pi, r, walk) in enumerate(zip(frames, truth, frame_rngs, walks)):
             m = replace(model, calibration=calib, walkable=walk)
             _, _, hyps = impute_frame(obs, m, lookup, cfg=icfg, rng=r, gate=False)
-            mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]), grid,
-                                                             sigma_m=sigma)) for h in hyps])
-            gain[i] = mse0 - mse1
+            mse1 = np.mean([occupancy_mse(pi, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]),
+                                                             obs.blind.grid, sigma_m=sigma)) for h in hyps])
+            gain[i] = mse0[i] - mse1
         gate = fit_gate(dens, gain, robots, rng=frame_rngs[-1], strata=strata)
         total = float(gain[dens >= gate].sum()) if np.isfinite(gate) else -math.inf
         if best is None or total > best[0]:
             best = (total, gate, floor)
     _, gate, floor = best
-    if floor is None and len(floors) > 1:
-        floor = cfg.imputation.draw_min_q  # chosen, so the model carries it (a closed gate carries none)
     return replace(model.calibration, gate_min_density=gate, draw_min_q=floor if np.isfinite(gate) else None)
 
 

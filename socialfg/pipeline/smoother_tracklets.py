@@ -143,8 +143,7 @@ def build_tracklets(times: NDArray, detections: Sequence[NDArray], *, qc: float,
             x, p = predict(x, p, float(t - times[k - 1]), model=_CV, q=qc)
         if merge_radius_m > 0 and len(x) > 1:
             keep = merge_duplicates(x, last_t, owner, members, radius_m=merge_radius_m, speed_mps=merge_speed_mps,
-                                    now=float(t),
-                                    recent_s=2.0 * float(t - times[k - 1]))
+                                    now=float(t), recent_s=2.0 * float(t - times[k - 1]))
             x, p, owner, last_t, in_view = x[keep], p[keep], owner[keep], last_t[keep], in_view[keep]
         pairs, free_t, free_d = assign(x[:, :2], p[:, :2, :2] + r, z, gate_chi2=gate_chi2)
         if len(pairs):
@@ -191,10 +190,11 @@ def merge_duplicates(x: NDArray, last_t: NDArray, owner: NDArray, members: list,
 
     Two filters are one person when both had a detection within ``recent_s`` before ``now``, their
     predicted positions are closer than ``radius_m`` and their velocities differ by less than
-    ``speed_mps`` (a walker passing a post, or two people crossing, do not merge): two
-    people's bodies cannot stand that close at one velocity, and two tracklets on one person take its detections in turn (each coasting through the
-    other's scans), so both survive and the smoother would keep two tracks of one person (seen on
-    the real bags: one person's track and a second, bridged, 0.0-0.1 m from it for 20 scans).
+    ``speed_mps`` (a walker passing a post, or two people crossing, do not merge): two people's
+    bodies cannot stand that close at one velocity, and two tracklets on one person take its
+    detections in turn (each coasting through the other's scans), so both survive and the
+    smoother would keep two tracks of one person (seen on the real bags: one person's track and a
+    second, bridged, 0.0-0.1 m from it for 20 scans).
     Choice: the tracklet with more detections keeps its filter; the other's detections join it
     (where both have one at a step, their mean: the person between the two legs), and the other
     tracklet ends empty (dropped from the output). Pairs are taken closest first, each filter in
@@ -207,9 +207,9 @@ def merge_duplicates(x: NDArray, last_t: NDArray, owner: NDArray, members: list,
     d = np.linalg.norm(x[recent, None, :2] - x[None, recent, :2], axis=-1)
     dv = np.linalg.norm(x[recent, None, 2:] - x[None, recent, 2:], axis=-1)
     iu, ju = np.triu_indices(len(recent), k=1)
-    close = (d[iu, ju] < radius_m) & (dv[iu, ju] < speed_mps)
-    for a, b in sorted(zip(recent[iu[close]].tolist(), recent[ju[close]].tolist()),
-                       key=lambda ab: float(np.linalg.norm(x[ab[0], :2] - x[ab[1], :2]))):
+    close = np.flatnonzero((d[iu, ju] < radius_m) & (dv[iu, ju] < speed_mps))
+    close = close[np.argsort(d[iu[close], ju[close]], kind="stable")]  # closest pairs first
+    for a, b in zip(recent[iu[close]].tolist(), recent[ju[close]].tolist()):
         if not (keep[a] and keep[b]):
             continue
         ka, kb = int(owner[a]), int(owner[b])
