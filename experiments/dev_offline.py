@@ -14,7 +14,11 @@ Two steps, so the smoother can be tuned without re-running the detector:
    positions within 0.5 m of any real person), and two ceilings: the F1 of the tracks' detection-level
    recall and precision (IDF1 cannot exceed it) and the fraction of hidden people a raw detection saw
    within 3 s before and after (``bridgeable``: what hindsight can place; with the fraction of them a
-   smoothed track covers within 0.5 m). ``--set name=value`` overrides an
+   smoothed track covers within 0.5 m), and the *hindsight* breakdown of the hidden people as the
+   evaluation counts them (Vanilla-MOT misses): detected now, detected on both sides within 3 s, on
+   one side within 1 s or 3 s, or neither, with the share of each that ``fg``'s and the smoother's
+   tracks cover and the track-level recall a perfect hindsight tracker would reach (every person
+   detected now or on both sides covered, the rest as the better of the two covers them). ``--set name=value`` overrides an
    ``OfflineConfig`` field (tuning sweeps).
 
 Runtime: cache about 5 s per robot (150 frames), score about 1 s per robot, on one core.
@@ -259,6 +263,55 @@ def _bridgeable(run: dict, out: list, *, window_s: float = 3.0) -> tuple[int, in
     return n_h, n_b, n_c
 
 
+HINDSIGHT_CLASSES = ("detected now", "both sides 3 s", "one side 1 s", "one side 3 s", "neither")
+
+
+def _hindsight_ceiling(run: dict, out: list) -> np.ndarray:
+    """What hindsight can add to the hidden-person recall through tracks alone.
+
+    Hidden as in the evaluation (people within 8 m that Vanilla-MOT's tracks miss). Each hidden
+    person of each frame falls into one class of ``HINDSIGHT_CLASSES`` by the raw detections of that
+    person: detected in this scan; detected within 3 s before *and* after (what a smoother can
+    bridge); on one side only, within 1 s or within 3 s (what a coast can reach); neither. Returns
+    (5, 3) int counts per class: hidden, covered by a smoothed track within 0.5 m, covered by an fg
+    track within 0.5 m."""
+    t = np.array([s.t for s in run["steps"]])
+    seen: dict[int, list[float]] = {}
+    now: list[set[int]] = []
+    hid = []
+    for f, step in enumerate(run["steps"]):
+        gt = run["gt"][f]
+        ia, _ = match_points(gt[:, 2:4], step.detections.pos, radius_m=MATCH_M)
+        ids = gt[ia, 1].astype(np.int64).tolist()
+        for g in ids:
+            seen.setdefault(int(g), []).append(t[f])
+        now.append(set(ids))
+        h = np.ones(len(gt), bool)
+        h[match_points(gt[:, 2:4], run["van"][f][:, 2:4], radius_m=MATCH_M)[0]] = False
+        h &= np.linalg.norm(gt[:, 2:4] - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
+        hid.append(h)
+    counts = np.zeros((len(HINDSIGHT_CLASSES), 3), np.int64)
+    for f, h in enumerate(hid):
+        gt = run["gt"][f]
+        for i in np.flatnonzero(h):
+            g = int(gt[i, 1])
+            dt = np.asarray(seen.get(g, [])) - t[f]
+            if g in now[f]:
+                c = 0
+            elif np.any((dt < 0) & (dt >= -3.0)) and np.any((dt > 0) & (dt <= 3.0)):
+                c = 1
+            elif np.any((np.abs(dt) <= 1.0) & (dt != 0)):
+                c = 2
+            elif np.any((np.abs(dt) <= 3.0) & (dt != 0)):
+                c = 3
+            else:
+                c = 4
+            counts[c, 0] += 1
+            for col, pos in ((1, out[f].pos), (2, run["fg"][f][:, 2:4])):
+                counts[c, col] += bool(len(pos) and np.linalg.norm(pos - gt[i, 2:4], axis=1).min() <= MATCH_M)
+    return counts
+
+
 def _override(text: str) -> tuple[str, object]:
     name, value = text.split("=", 1)
     kind = type(getattr(OfflineConfig(), name))
@@ -277,6 +330,7 @@ def score(args, cfg) -> dict:
         sc = {"fg": Scores(args.hota), "fg_offline": Scores(args.hota)}
         ms = []
         ceiling = np.zeros(3, np.int64)
+        hindsight = np.zeros((len(HINDSIGHT_CLASSES), 3), np.int64)
         for r, path in enumerate(sorted((Path(args.cache) / args.split).glob(f"{name}_robot*.npz"))):
             run = load_run(path, threshold=cfg.detection.score_threshold)
             smoother = OfflineSmoother(cfg, offline, surfaces)
@@ -298,12 +352,24 @@ def score(args, cfg) -> dict:
                 sc["fg_offline"].add(gid, gpos, in_range, tr.track_id + off, tr.pos, hidden=hidden,
                                      bridged=(tr.status == TrackStatus.BRIDGED) & near)
             ceiling += _bridgeable(run, out)
+            hindsight += _hindsight_ceiling(run, out)
             for v in sc.values():
                 if v.hota is not None:
                     v.hota.end_sequence()
         results[name] = {k: v.summary() for k, v in sc.items()}
         results[name]["bridgeable_frac"] = float(ceiling[1] / max(1, ceiling[0]))
         results[name]["bridgeable_covered"] = float(ceiling[2] / max(1, ceiling[1]))
+        n = max(1, int(hindsight[:, 0].sum()))
+        results[name]["hindsight"] = {c: {"share": float(hindsight[k, 0] / n),
+                                          "covered_fg_offline": float(hindsight[k, 1] / max(1, hindsight[k, 0])),
+                                          "covered_fg": float(hindsight[k, 2] / max(1, hindsight[k, 0]))}
+                                      for k, c in enumerate(HINDSIGHT_CLASSES)}
+        # perfect hindsight: every person detected now or on both sides covered, the rest as the
+        # better of the two trackers covers them
+        results[name]["track_recall"] = {"fg": float(hindsight[:, 2].sum() / n),
+                                         "fg_offline": float(hindsight[:, 1].sum() / n),
+                                         "perfect_hindsight": float((hindsight[:2, 0].sum()
+                                                                     + hindsight[2:, 1:].max(axis=1).sum()) / n)}
         results[name]["ms_per_scan"] = float(np.mean(ms)) if ms else 0.0
         results[name]["ms_per_scan_max"] = float(np.max(ms)) if ms else 0.0
     keys = ("idf1", "mota", "motp", "id_switches")
@@ -316,6 +382,12 @@ def score(args, cfg) -> dict:
               + f" | F1 ceiling {b['f1_ceiling']:.3f} bridgeable {res['bridgeable_frac']:.3f} "
               f"(covered {res['bridgeable_covered']:.3f})"
               + (f" | HOTA {a['hota']:.3f}->{b['hota']:.3f} AssA {a['assa']:.3f}->{b['assa']:.3f}" if "hota" in a else ""))
+        tr = res["track_recall"]
+        print(f"{'':11s} hindsight (share: covered fg -> fg_offline) "
+              + ", ".join(f"{c} {v['share']:.3f}: {v['covered_fg']:.2f} -> {v['covered_fg_offline']:.2f}"
+                          for c, v in res["hindsight"].items())
+              + f" | track recall fg {tr['fg']:.3f}, fg_offline {tr['fg_offline']:.3f}, "
+                f"perfect hindsight {tr['perfect_hindsight']:.3f}")
     mean = {k: float(np.mean([r["fg_offline"][k] - r["fg"][k] for r in results.values()])) for k in ("idf1", "mota")}
     print(f"mean gain: IDF1 {mean['idf1']:+.4f} MOTA {mean['mota']:+.4f}; "
           f"bridged P {np.mean([r['fg_offline']['bridged_precision'] for r in results.values()]):.3f}")
