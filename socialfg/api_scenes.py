@@ -64,12 +64,10 @@ def model_source(path: str | Path | None, model: SocialModel | None,
 
     out: dict[str, Any] = {"path": str(Path(path).resolve()), "sha256_16": file_digest(path)}
     if model is not None:
-        t, c = model.ties, model.calibration
+        t = model.ties
         out.update(r_edges_m=[float(t.r_edges[0]), float(t.r_edges[-1]), len(t.r_edges) - 1],
                    theta_bins=len(t.theta_edges) - 1, n_strong=int(t.n_strong), n_absent=int(t.n_absent),
-                   calibration={"a": c.a, "b": c.b, "gate_min_density": c.gate_min_density,
-                                "context": list(c.context), "draw_min_q": c.draw_min_q},
-                   provenance=model.provenance)
+                   calibration=model.calibration_summary(), provenance=model.provenance)
         run = used if used is not None else model
         out["walkable"] = ("the model's" if model.walkable is not None else
                            "the data's training part (the model has none)" if run.walkable is not None else None)
@@ -172,11 +170,7 @@ def learn_ties(scene: Scene, *, cfg: Config, out: str | Path,
     ent = tie_entropies(model.ties)
     info = {"dataset": scene.name, "data_path": scene.path, "seed": cfg.seed, "config": to_dict(cfg),
             "n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent, "entropy": ent,
-            "calibration": {"a": model.calibration.a, "b": model.calibration.b,
-                            "context": list(model.calibration.context),
-                            "gate_min_density": model.calibration.gate_min_density,
-                            "draw_min_q": model.calibration.draw_min_q},  # None: the config's
-            "provenance": model.provenance}
+            "calibration": model.calibration_summary(), "provenance": model.provenance}
     written = [out / "model.npz", write_json(out / "ties.json", info)]
     matplotlib.use("Agg")
     from matplotlib.figure import Figure

@@ -508,6 +508,17 @@ class Calibration:
     context: tuple[float, ...] = ()
     draw_min_q: float | None = None
 
+    def summary(self) -> dict:
+        """What a run's JSON records of this calibration (``config.json`` of a ``--ties`` model,
+        ``ties.json``, the evaluation's ``summary.json``): every field, a closed gate (``inf``) as
+        None so the file stays standard JSON."""
+        gate = float(self.gate_min_density)
+        return {"a": float(self.a), "b": float(self.b), "context": [float(c) for c in self.context],
+                "gate_min_density": gate if np.isfinite(gate) else None,
+                "draw_min_q": self.draw_min_q,  # None: the config's imputation.draw_min_q
+                "target": self.target, "label_radius_m": float(self.label_radius_m),
+                "kernel_sigma_m": float(self.kernel_sigma_m)}
+
 
 @dataclass(frozen=True, slots=True)
 class SocialModel:
@@ -531,6 +542,13 @@ class SocialModel:
     pcf: object | None = None
     provenance: dict = field(default_factory=dict)
     tracker_calibrations: dict = field(default_factory=dict)
+
+    def calibration_summary(self) -> dict:
+        """:meth:`Calibration.summary` of Vanilla-MOT's view, with the tracker views' beside it
+        (``"trackers"``, by tracker name; empty when the model has none)."""
+        out = self.calibration.summary()
+        out["trackers"] = {name: c.summary() for name, c in sorted(self.tracker_calibrations.items())}
+        return out
 
     def for_tracker(self, tracker: str) -> "SocialModel":
         """The model as the method fed by ``tracker`` uses it: that tracker's calibration if fitted."""

@@ -56,6 +56,24 @@ def test_a_fitted_draw_floor_roundtrips_and_a_model_without_one_loads_none(tmp_p
     assert SocialModel.load(tmp_path / "none.npz").calibration.draw_min_q is None
 
 
+def test_calibration_summary_is_strict_json_with_every_field_and_the_tracker_views():
+    import json
+
+    r, t = np.linspace(0, 5, 21), np.linspace(-np.pi, np.pi, 37)
+    rng = np.random.default_rng(3)
+    ties = TieModel(r, t, rng.random((20, 36)), rng.random((20, 36)), 1.0, 10, 20)
+    closed = Calibration(0.3, -1.2, 0.5, "kernel", 0.5, np.inf, (0.2, -0.5))
+    off = Calibration(0.4, -2.0, 0.4, "disk", 0.5, 0.09, (), draw_min_q=0.5)
+    s = SocialModel(ties, closed, tracker_calibrations={"fg_offline": off}).calibration_summary()
+    json.dumps(s, allow_nan=False)  # a closed gate must not write "Infinity"
+    assert s["gate_min_density"] is None and s["a"] == 0.3 and s["context"] == [0.2, -0.5]
+    assert s["target"] == "kernel" and s["draw_min_q"] is None
+    assert s["trackers"] == {"fg_offline": {"a": 0.4, "b": -2.0, "context": [], "gate_min_density": 0.09,
+                                            "draw_min_q": 0.5, "target": "disk", "label_radius_m": 0.4,
+                                            "kernel_sigma_m": 0.5}}
+    assert SocialModel(ties, off).calibration_summary()["trackers"] == {}
+
+
 def test_bad_model_file(tmp_path):
     p = tmp_path / "x.npz"
     p.write_bytes(b"not a zip")

@@ -470,13 +470,7 @@ def _assemble(scene: Scene, cfg: Config, methods: tuple[str, ...], model: Social
         "timing_ms": {k: float(np.median(v)) for k, v in timing.items()},
         **perception_scores(logs, detector=cfg.detection.detector),
         "model": {"n_strong": model.ties.n_strong, "n_absent": model.ties.n_absent,
-                  "calibration": {"a": model.calibration.a, "b": model.calibration.b,
-                                  "context": list(model.calibration.context),
-                                  "gate_min_density": (model.calibration.gate_min_density
-                                                       if np.isfinite(model.calibration.gate_min_density) else None),
-                                  "draw_min_q": model.calibration.draw_min_q,  # None: the config's
-                                  "target": model.calibration.target,
-                                  "label_radius_m": model.calibration.label_radius_m}},
+                  "calibration": model.calibration_summary()},
         "per_robot": per_robot,
     }
     return EvaluationResult(summary, rows, best, model, per_robot, dict(zip(robots, logs)), cfg)
