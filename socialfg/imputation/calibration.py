@@ -196,7 +196,7 @@ def calibration_samples(detections: Detections, communities: Communities, blind:
     kstar = np.argmax(st.phi.reshape(kk, -1)[:, cells], axis=0)
     feat = st.L.reshape(kk, -1)[kstar, cells]
     if context:
-        ctx = context_features(grid, detections.pos, robot_pos).reshape(len(CONTEXT_FEATURES), -1)[:, cells]
+        ctx = context_features(grid, detections.pos, robot_pos, cells=cells)
         feat = np.column_stack([feat, ctx.T])
     hp = np.asarray(hidden_pos, dtype=np.float64).reshape(-1, 2)
     iy, ix = np.divmod(cells, w)

@@ -18,8 +18,8 @@ from socialfg._jit import HAVE_NUMBA, njit  # noqa: F401  (HAVE_NUMBA re-exporte
 
 
 @njit(cache=True, nogil=True)
-def sample_hypothesis(u, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0, q0, b_half, a_half,
-                      kmax, box_row, absent_boxes, diff_boxes, exclusion, claim, claim_mode, m, bw, width,
+def sample_hypothesis(u, order, rank, in_nav, ay, ax, L0, top, phi_half, phi_sum_half, base0, q0, b_half, a_half,
+                      kmax, box_row, absent_boxes, diff_boxes, exclusion, claim, claim_mode, m, mx,
                       r_s2, eps_s, max_virtual, tie_evidence, tie_q, draw_min_q=0.0):  # pragma: no cover - compiled
     """One hypothesis of Alg. 1 on the active cells (arrays as prepared by ``impute``).
 
@@ -27,6 +27,8 @@ def sample_hypothesis(u, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, ph
         u: (max_virtual,) the hypothesis' uniform draws, in order.
         order, rank: the draw order of the active cells (``sampling.draw_order``) and its inverse.
         claim_mode: 0 no claim, 1 subtract (``claim`` is a kernel), 2 multiply (an overlap).
+        m, mx: the update square's half-height and half-width in cells (``sampling._UpdateTables``:
+            the tables are its cells row-major, width ``2 mx + 1``).
         draw_min_q: cells with q at or below it are not drawn (``ImputationConfig.draw_min_q``).
     Returns:
         (chosen active-cell indices (v,), their communities (v,), the hypothesis' error).
@@ -88,10 +90,13 @@ def sample_hypothesis(u, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, ph
         # Alg. 1, line 24: the agent's box, rows iy - m .. iy + m
         s0 = np.searchsorted(ay, iy - m)
         s1 = np.searchsorted(ay, iy + m, side="right")
-        shift = (iy - m) * bw + ix - width
+        row = 2 * mx + 1
         r = box_row[k]
         for i in range(s0, s1):
-            o = ayx[i] - shift
+            dx = ax[i] - ix
+            if dx < -mx or dx > mx:
+                continue  # outside the agent's square: every table is 0 there
+            o = (ay[i] - iy + m) * row + dx + mx
             a_o = absent_boxes[r, o] if tie_evidence else 0.0
             d_o = diff_boxes[r, o] if tie_evidence else 0.0
             c_o = claim[o] if claim_mode != 0 else 0.0

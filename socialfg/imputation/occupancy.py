@@ -40,8 +40,9 @@ CONTEXT_COUNT_RADIUS_M: Final = 2.0
 CONTEXT_MAX_DIST_M: Final = 8.0  # distances are capped here (the LiDAR range)
 
 
-def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray) -> NDArray:
-    r"""(3, H, W) context of every cell: what the robot sees around it (beyond the paper).
+def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells: NDArray | None = None) -> NDArray:
+    r"""(3, H, W) context of every cell, or (3, n) of the flat ``cells``: what the robot sees
+    around it (beyond the paper).
 
     1. distance to the nearest detection, metres, capped at :data:`CONTEXT_MAX_DIST_M`;
     2. :math:`\log(1 + n)`, n = detections within :data:`CONTEXT_COUNT_RADIUS_M` of the cell;
@@ -53,6 +54,8 @@ def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray) -> ND
     held-out log loss drops from 0.683 (constant) to 0.553 (docs/choices.md).
     """
     c = grid.centers().reshape(-1, 2)
+    if cells is not None:  # each cell's features are computed alone: the same values as on the full grid
+        c = c[np.asarray(cells, dtype=np.int64)]
     p = np.asarray(det_pos, dtype=np.float64).reshape(-1, 2)
     out = np.empty((3, len(c)))
     if len(p):
@@ -65,13 +68,16 @@ def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray) -> ND
         out[1] = 0.0
     out[2] = np.minimum(np.linalg.norm(c - np.asarray(robot_pos, dtype=np.float64).reshape(1, 2), axis=1),
                         CONTEXT_MAX_DIST_M)
-    return out.reshape(3, *grid.shape)
+    return out if cells is not None else out.reshape(3, *grid.shape)
 
 
 def logit_offset(calibration: Calibration, grid: GridSpec, det_pos: NDArray,
-                 robot_pos: NDArray | None) -> float | NDArray:
+                 robot_pos: NDArray | None, where: NDArray | None = None) -> float | NDArray:
     """The calibrated logit's offset: ``b``, plus ``sum_i context[i] * feature_i(x)`` (H, W) when the
     calibration has context coefficients (:func:`context_features`).
+
+    ``where``: (H, W) bool, the cells whose offset is needed (q's ``base > 0``: q is 0 elsewhere
+    whatever the offset); the other cells get ``b`` alone. None = every cell.
 
     Raises:
         ShapeError: a calibration with context coefficients but no ``robot_pos``.
@@ -84,8 +90,15 @@ def logit_offset(calibration: Calibration, grid: GridSpec, det_pos: NDArray,
     if len(coef) != len(CONTEXT_FEATURES):
         raise ShapeError(f"occupancy: Calibration.context has {len(coef)} coefficients, expected "
                          f"{len(CONTEXT_FEATURES)} ({', '.join(CONTEXT_FEATURES)})")
-    f = context_features(grid, det_pos, robot_pos)
-    return float(calibration.b) + np.tensordot(np.asarray(coef, dtype=np.float64), f, axes=1)
+    coef_arr = np.asarray(coef, dtype=np.float64)
+    if where is None:
+        return float(calibration.b) + np.tensordot(coef_arr, context_features(grid, det_pos, robot_pos), axes=1)
+    cells = np.flatnonzero(np.asarray(where, dtype=bool).ravel())
+    out = np.full(grid.shape, float(calibration.b))
+    if len(cells):
+        out.ravel()[cells] = float(calibration.b) + np.tensordot(
+            coef_arr, context_features(grid, det_pos, robot_pos, cells=cells), axes=1)
+    return out
 
 
 def agent_headings(vel: NDArray, labels: NDArray, community_velocity: NDArray) -> NDArray:
@@ -153,7 +166,9 @@ class OccupancyState:
     Attributes:
         grid: the grid.
         lookup: the tie rasters.
-        L: (K', H, W) float64, :math:`L_k(x)` (Alg. 1 lines 6-17 in log form).
+        L: (K', H, W) float64, :math:`L_k(x)` (Alg. 1 lines 6-17 in log form), computed on the
+            cells where ``base > 0`` when the state is built and 0 elsewhere (q is 0 there whatever
+            L is; :meth:`add_agent` adds its box everywhere).
         phi: (K', H, W) float64 territories :math:`\phi_k` (read-only, shared).
         phi_half, phi_sum_half: ``phi / 2`` and its sum over k (for the tanh form of the sigmoid).
         base: (H, W) float64, ``p_unseen * walkable``, 0 within ``min_separation_m`` of any agent.
@@ -161,7 +176,8 @@ class OccupancyState:
         velocity: (K', 2) float64, m/s, community velocities.
         heading: (K',) float64, radians, heading given to a virtual agent of each community (NaN =
             none: a still community, :func:`community_headings`).
-        a, b: calibration: slope, and the logit offset (a float, or (H, W) with context features).
+        a, b: calibration: slope, and the logit offset (a float, or (H, W) with context features,
+            computed where ``base > 0`` and ``calibration.b`` elsewhere).
         min_separation_m: body exclusion radius, metres.
         active: ``(row0, row1, col0, col1)`` bounding box of ``base > 0`` (q is 0 outside).
         excl_offsets: (n, 2) int64 ``(dy, dx)`` of the cells within ``min_separation_m`` of a cell
@@ -310,14 +326,6 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
     kk = len(phi)
     heading = community_headings(velocity)
 
-    # Alg. 1, lines 6-17 in log form: L_k = sum_i log T_i^k, T_i^k = strong if c(z_i) = k else absent,
-    # split as L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i) so each agent is visited once.
-    if m and cfg.tie_evidence:
-        L = _detection_logs(grid, lookup, detections.pos, agent_headings(detections.vel, labels, velocity),
-                            labels, kk)
-    else:
-        L = np.zeros((kk, h, w))
-
     # Alg. 1, line 5: q <- p(v = 0); times the walkable prior; body exclusion around each agent.
     base = np.array(blind.p_unseen, dtype=np.float64)
     if walkable is not None and cfg.use_walkable:
@@ -326,11 +334,25 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
             raise ShapeError(f"occupancy_map: walkable shape {wk.shape} != grid {grid.shape}")
         base *= wk
     base.ravel()[exclusion_cells(grid, detections.pos, cfg.min_separation_m)] = 0.0
-    a, b = float(calibration.a), logit_offset(calibration, grid, detections.pos, robot_pos)
+    cells = np.flatnonzero(base.ravel() > 0)
+
+    # Alg. 1, lines 6-17 in log form: L_k = sum_i log T_i^k, T_i^k = strong if c(z_i) = k else absent,
+    # split as L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i) so each agent is visited once.
+    # Only on the cells where base > 0 (about 5 % of a dense frame's grid): q is 0 elsewhere.
+    L = np.zeros((kk, h, w))
+    if m and cfg.tie_evidence and len(cells):
+        L.reshape(kk, -1)[:, cells] = detection_logs_at(
+            grid, lookup, detections.pos, agent_headings(detections.vel, labels, velocity), labels, kk, cells)
+    a, b = float(calibration.a), logit_offset(calibration, grid, detections.pos, robot_pos, where=base > 0)
     phi_half = 0.5 * phi
     phi_sum_half = phi_half.sum(axis=0)
-    q = np.empty((h, w))
-    _q(L, phi_half, phi_sum_half, base, 0.5 * a, 0.5 * b, out=q)
+    q = np.zeros((h, w))
+    if len(cells):
+        q_live = np.empty(len(cells))
+        b_live = b if np.isscalar(b) else np.asarray(b).ravel()[cells]
+        _q(L.reshape(kk, -1)[:, cells], phi_half.reshape(kk, -1)[:, cells], phi_sum_half.ravel()[cells],
+           base.ravel()[cells], 0.5 * a, 0.5 * b_live, out=q_live)
+        q.ravel()[cells] = q_live
     rows = np.flatnonzero(base.any(axis=1))
     cols = np.flatnonzero(base.any(axis=0))
     active = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1) if len(rows) else (0, 0, 0, 0)
@@ -375,12 +397,28 @@ def _claim_kernel(cells_per_m: float, radius_m: float) -> tuple[NDArray, NDArray
     return np.stack([dy[keep], dx[keep]], axis=1).astype(np.int64), disk_overlap_fraction(d[keep], radius_m)
 
 
-def _detection_logs(grid: GridSpec, lookup: TieLookup, pos: NDArray, head: NDArray, labels: NDArray,
-                    kk: int) -> NDArray:
-    """(K', H, W) L_k of the detections (Alg. 1 lines 6-17 in log form).
+def detection_logs_at(grid: GridSpec, lookup: TieLookup, pos: NDArray, head: NDArray, labels: NDArray,
+                      kk: int, cells: NDArray) -> NDArray:
+    """(K', n) L_k of the detections at the flat ``cells`` (Alg. 1 lines 6-17 in log form).
+
+    The same sums as :func:`detection_logs` (the reference, every cell): each cell adds its
+    agents' terms in agent order from 0 with ``bincount``, so the values are the same numbers;
+    only the (agent, cell) pairs within reach are looked up (:meth:`TieLookup.cell_pair_values`).
+    """
+    n = len(cells)
+    agent, cell, ls, la = lookup.cell_pair_values(grid, pos, head, cells)
+    absent = np.bincount(cell, weights=la, minlength=n)
+    diff = np.bincount(np.asarray(labels, dtype=np.int64)[agent] * n + cell, weights=ls - la, minlength=kk * n)
+    return diff.reshape(kk, n) + absent[None, :]
+
+
+def detection_logs(grid: GridSpec, lookup: TieLookup, pos: NDArray, head: NDArray, labels: NDArray,
+                   kk: int) -> NDArray:
+    """(K', H, W) L_k of the detections on every cell (Alg. 1 lines 6-17 in log form).
 
     ``L_k = sum_i log A_i + sum_{i in c_k} (log S_i - log A_i)``, so each agent is looked up once;
     the sums are scattered with ``bincount`` on a grid padded by the disk radius (no masking).
+    The reference of :func:`detection_logs_at`, which :func:`build_state` uses.
     """
     h, w = grid.shape
     off = lookup.disk_offsets(grid.cells_per_m)

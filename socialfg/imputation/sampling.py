@@ -45,11 +45,13 @@ def _disk_offsets(radius_cells: float) -> NDArray:
 
 
 class _UpdateTables:
-    """Per-offset tables of a virtual agent's update, padded so that any column offset is valid.
+    """Per-offset tables of a virtual agent's update, on the square of cells it can change.
 
-    Rows cover dy in [-m, m] (m = the tie box radius), columns dx in [-W, W] (W = grid width), so
-    an agent's effect on a slice of active cells is one ``take`` per table. Values outside the
-    agent's tie disk / exclusion / claim radius are 0 (False), as in ``OccupancyState.add_agent``.
+    Rows cover dy in [-m, m] (m = the tie box radius), columns dx in [-mx, mx] (mx = the widest of
+    the tie box, the body exclusion and the claim, at most the grid width), flattened row-major,
+    plus one trailing 0 (False) entry that every cell outside the square reads (:meth:`offsets`).
+    Values outside the agent's tie disk / exclusion / claim radius are 0 (False), as in
+    ``OccupancyState.add_agent``.
     """
 
     def __init__(self, state, lookup: TieLookup, calibration: Calibration, cfg: ImputationConfig,
@@ -57,34 +59,44 @@ class _UpdateTables:
         cpm = state.grid.cells_per_m
         self.lookup, self.state, self.cpm = lookup, state, cpm
         self.m = lookup.box_radius(cpm)
-        self.width = max(width, self.m)  # every column offset of the grid, and the whole box
-        self.bw = 2 * width + 1
-        dy, dx = np.mgrid[-self.m:self.m + 1, -width:width + 1]
+        excl2 = (cfg.min_separation_m * cpm) ** 2
+        reach2 = float(np.max(np.sum(state.claim_offsets**2, axis=1))) if cfg.claim and len(state.claim_offsets) else 0.0
+        reach = max(self.m, int(math.ceil(math.sqrt(max(excl2, reach2)))))
+        self.mx = min(max(width, self.m), reach)  # no two cells of the grid are farther apart than its width
+        self.row = 2 * self.mx + 1
+        self.n = (2 * self.m + 1) * self.row  # the index of the trailing 0 entry
+        dy, dx = np.mgrid[-self.m:self.m + 1, -self.mx:self.mx + 1]
         d2 = (dy * dy + dx * dx).astype(np.float64)
-        self.exclusion = (d2 <= (cfg.min_separation_m * cpm) ** 2).ravel()
+        self.exclusion = np.append((d2 <= excl2).ravel(), False)
         self.subtract = False
         self.claim = None
-        if cfg.claim and len(state.claim_offsets):
-            reach2 = float(np.max(np.sum(state.claim_offsets**2, axis=1)))
+        if reach2 > 0:
             near = d2 <= reach2
             if state.claim_subtract:
                 sig2 = (calibration.kernel_sigma_m * cpm) ** 2
-                self.claim = np.where(near, np.exp(-d2 / (2 * sig2)), 0.0).ravel()
+                self.claim = np.append(np.where(near, np.exp(-d2 / (2 * sig2)), 0.0).ravel(), 0.0)
                 self.subtract = True
             else:
                 r = calibration.label_radius_m
-                self.claim = np.where(near, disk_overlap_fraction(np.sqrt(d2) / cpm, r), 0.0).ravel()
+                self.claim = np.append(np.where(near, disk_overlap_fraction(np.sqrt(d2) / cpm, r), 0.0).ravel(), 0.0)
         self._boxes: dict[int, tuple[NDArray, NDArray]] = {}
 
+    def offsets(self, dy: NDArray, dx: NDArray) -> NDArray:
+        """Table indices of cells at ``(dy, dx)`` from the agent (``|dy| <= m``); a cell outside
+        the square gets the trailing 0 entry."""
+        o = (dy + self.m) * self.row + (dx + self.mx)
+        o[np.abs(dx) > self.mx] = self.n
+        return o
+
     def box(self, community: int) -> tuple[NDArray, NDArray]:
-        """Flat padded (absent, strong - absent) log tie maps of a virtual agent of ``community``."""
+        """Flat (absent, strong - absent) log tie maps of a virtual agent of ``community``."""
         out = self._boxes.get(community)
         if out is None:
             box = self.lookup.centered_box(self.cpm, float(self.state.heading[community]))
-            m, wd = self.m, self.width
-            pad = np.zeros((2, 2 * m + 1, self.bw))
-            pad[:, :, wd - m:wd + m + 1] = box[1:3]
-            out = (pad[0].ravel(), pad[1].ravel())
+            m, mx = self.m, self.mx
+            pad = np.zeros((2, (2 * m + 1) * self.row + 1))
+            pad[:, :-1].reshape(2, 2 * m + 1, self.row)[:, :, mx - m:mx + m + 1] = box[1:3]
+            out = (pad[0], pad[1])
             self._boxes[community] = out
         return out
 
@@ -181,7 +193,6 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     base0 = state0.base.ravel()[act]
     q_act0 = state0.q.ravel()[act]
     tables = _UpdateTables(state0, lookup, calibration, cfg, width=w)
-    ayx = ay * tables.bw + ax  # row-major index into the padded tables, up to a per-agent constant
     r_s2 = (cfg.r_s_m * cpm) ** 2
     a_half = 0.5 * calibration.a
     b_half = 0.5 * np.broadcast_to(state0.b, grid.shape).ravel()[act]  # the logit offset per active cell
@@ -206,13 +217,13 @@ def impute(detections: Detections, communities: Communities, blind: BlindSpotGri
     for hi, g in enumerate(rng.spawn(cfg.hypotheses)):  # Alg. 1, line 18
         if fast:
             js, ks, err = sample_hypothesis(
-                g.random(cfg.max_virtual), order, rank, in_nav, ay, ax, ayx, L0, top64, phi_half, phi_sum_half,
+                g.random(cfg.max_virtual), order, rank, in_nav, ay, ax, L0, top64, phi_half, phi_sum_half,
                 base0, q_act0, b_half, a_half, kmax, box_row, absent_boxes, diff_boxes, tables.exclusion, claim,
-                claim_mode, tables.m, tables.bw, tables.width, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q,
+                claim_mode, tables.m, tables.mx, r_s2, cfg.eps_s, cfg.max_virtual, cfg.tie_evidence, TIE_Q,
                 cfg.draw_min_q)
             chosen = list(zip(ay[js].tolist(), ax[js].tolist(), ks.tolist()))
         else:
-            chosen, err = _sample_numpy(g, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0,
+            chosen, err = _sample_numpy(g, order, rank, in_nav, ay, ax, L0, top, phi_half, phi_sum_half, base0,
                                         q_act0, b_half, a_half, kmax, tables, r_s2, cfg)
         v = len(chosen)
         idx = np.array(chosen, dtype=np.int64).reshape(v, 3)
@@ -289,7 +300,7 @@ def cell_community(phi: NDArray, centres: NDArray, pos: NDArray, labels: NDArray
     return kmax
 
 
-def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, ayx, L0, top, phi_half, phi_sum_half, base0,
+def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, L0, top, phi_half, phi_sum_half, base0,
                   q_act0, b_half, a_half, kmax, tables: "_UpdateTables", r_s2: float, cfg: ImputationConfig):
     """One hypothesis of Alg. 1 (lines 19-24) in numpy on the active cells: the reference loop that
     :func:`socialfg.imputation.kernel.sample_hypothesis` is held to. Returns (chosen (iy, ix, k),
@@ -318,10 +329,10 @@ def _sample_numpy(g: np.random.Generator, order, rank, in_nav, ay, ax, ayx, L0, 
         chosen.append((iy, ix, k))
         # Alg. 1, line 24: update q (lines 6-17), only on the active cells the agent reaches.
         # Active cells are sorted by row, so rows iy-m..iy+m are one contiguous slice (views,
-        # no fancy indexing); the padded tables are zero outside the agent's box.
+        # no fancy indexing); the tables are zero outside the agent's square.
         m = tables.m
         sl = slice(int(np.searchsorted(ay, iy - m)), int(np.searchsorted(ay, iy + m, side="right")))
-        off = ayx[sl] - ((iy - m) * tables.bw + ix - tables.width)
+        off = tables.offsets(ay[sl] - iy, ax[sl] - ix)
         absent, diff = tables.box(k)
         Lv = L[:, sl]
         if cfg.tie_evidence:

@@ -283,6 +283,46 @@ class TieLookup:
         ls, la = self._offset_log(oy, ox, cpm, heading, centre - pos)
         return iy, ix, ls, la
 
+    def cell_pair_values(self, grid: GridSpec, pos: NDArray, heading: NDArray, cells: NDArray
+                         ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Log tie maps of M agents at the flat grid ``cells`` within reach of each: the entries of
+        :meth:`grid_disk_values` that land on those cells, without the rest of the disks.
+
+        Each value is computed by the same arithmetic as there, so it is the same number; used
+        where only a few cells matter (q is 0 wherever the robot sees or nobody can stand).
+
+        Args:
+            grid: the occupancy grid; pos: (M, 2) metres; heading: (M,) radians, NaN = none.
+            cells: (n,) int64 flat cell indices (row-major) of ``grid``.
+        Returns:
+            agent, cell: (P,) int64 pair indices into ``pos`` and ``cells``, agent-major (each agent's
+            pairs in increasing ``cells`` position); log_strong, log_absent: (P,) float64.
+        """
+        pos = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+        heading = np.asarray(heading, dtype=np.float64).reshape(-1)
+        if len(heading) != len(pos):
+            raise ShapeError(f"cell_pair_values: {len(pos)} positions but {len(heading)} headings")
+        cpm = grid.cells_per_m
+        off = self.disk_offsets(cpm)
+        m = int(np.abs(off).max()) if len(off) else 0
+        in_disk = np.zeros((2 * m + 1, 2 * m + 1), dtype=bool)
+        in_disk[off[:, 0] + m, off[:, 1] + m] = True
+        iy = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)
+        ix = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)
+        cy, cx = np.divmod(np.asarray(cells, dtype=np.int64), grid.shape[1])
+        dy = cy[None, :] - iy[:, None]
+        dx = cx[None, :] - ix[:, None]
+        near = (np.abs(dy) <= m) & (np.abs(dx) <= m)
+        near[near] = in_disk[dy[near] + m, dx[near] + m]
+        agent, cell = np.nonzero(near)
+        empty = np.zeros(0)
+        if not len(agent):
+            return agent.astype(np.int64), cell.astype(np.int64), empty, empty
+        centre = np.stack([grid.origin[0] + (ix + 0.5) / cpm, grid.origin[1] + (iy + 0.5) / cpm], axis=1)
+        ls, la = self._offset_log(dy[agent, cell].astype(np.float64)[:, None], dx[agent, cell].astype(np.float64)[:, None],
+                                  cpm, heading[agent], (centre - pos)[agent])
+        return agent.astype(np.int64), cell.astype(np.int64), ls[:, 0], la[:, 0]
+
     def centered_box(self, cells_per_m: float, heading: float) -> NDArray:
         """Log tie maps of an agent standing on a cell centre, on the surrounding square of cells.
 

@@ -5,7 +5,7 @@ import pytest
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
 from socialfg.imputation import build_state, occupancy_map
-from socialfg.imputation.occupancy import agent_headings
+from socialfg.imputation.occupancy import _q, agent_headings, detection_logs, detection_logs_at, logit_offset
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections, GridSpec, TieModel
 
@@ -103,7 +103,9 @@ def test_incremental_update_equals_full_recompute():
     det2 = _dets(np.vstack([det.pos, vpos]), np.vstack([det.vel, com.velocity[vk]]))
     com2 = Communities(np.r_[com.labels, vk], com.velocity, com.territory, GRID)
     full = build_state(det2, com2, blind, lk, cal, cfg=cfg)
-    np.testing.assert_allclose(st.L, full.L, atol=1e-9, rtol=0)
+    live = full.base > 0  # a built state holds L where q can be > 0 (0 elsewhere)
+    assert live.sum() > 500
+    np.testing.assert_allclose(st.L[:, live], full.L[:, live], atol=1e-9, rtol=0)
     np.testing.assert_allclose(st.q, full.q, atol=1e-9, rtol=0)
     np.testing.assert_allclose(st.q, occupancy_map(det2, com2, blind, lk, cal, cfg=cfg).q, atol=1e-9, rtol=0)
 
@@ -113,3 +115,40 @@ def test_mismatched_labels_raise():
     bad = Communities(com.labels[:-1], com.velocity, com.territory, GRID)
     with pytest.raises(ShapeError):
         occupancy_map(det, bad, blind, lk, Calibration(), cfg=ImputationConfig())
+
+
+def test_logs_at_chosen_cells_are_the_full_grid_sums_to_the_last_bit():
+    """build_state computes L only where base > 0; each cell's sum must be the reference's number."""
+    det, com, blind, lk = _random_scene(seed=5, m=25, k=4)
+    pos = np.vstack([det.pos, [[9.5, 0.0], [-30.0, 3.0]]])  # one disk half off the grid, one far off it
+    vel = np.vstack([det.vel, [[1.0, 0.0], [0.0, 1.0]]])
+    labels = np.r_[com.labels, 1, 2]
+    head = agent_headings(vel, labels, com.velocity)
+    head[3] = np.nan  # an agent without a heading reads the direction-free maps
+    full = detection_logs(GRID, lk, pos, head, labels, 4).reshape(4, -1)
+    rng = np.random.default_rng(0)
+    for cells in (np.arange(GRID.shape[0] * GRID.shape[1]), np.sort(rng.choice(full.shape[1], 700, replace=False)),
+                  np.array([0, full.shape[1] - 1]), np.zeros(0, np.int64)):
+        at = detection_logs_at(GRID, lk, pos, head, labels, 4, cells)
+        assert at.shape == (4, len(cells)) and np.array_equal(at, full[:, cells])
+
+
+def test_state_q_equals_the_full_grid_formula_with_context_features():
+    det, com, blind, lk = _random_scene(seed=6)
+    cal = Calibration(0.8, -0.4, context=(-0.3, 0.5, -0.05))
+    walk = np.ones(GRID.shape, bool)
+    walk[:, :30] = False
+    robot = np.array([0.5, -0.2])
+    cfg = ImputationConfig()
+    st = build_state(det, com, blind, lk, cal, cfg=cfg, walkable=walk, robot_pos=robot)
+    head = agent_headings(det.vel, com.labels, com.velocity)
+    L = detection_logs(GRID, lk, det.pos, head, com.labels, com.k)
+    b = logit_offset(cal, GRID, det.pos, robot)  # every cell
+    phi_half = 0.5 * com.territory
+    ref = np.empty(GRID.shape)
+    _q(L, phi_half, phi_half.sum(0), st.base, 0.5 * cal.a, 0.5 * b, out=ref)
+    live = st.base > 0
+    assert 0.05 < live.mean() < 0.9
+    np.testing.assert_allclose(st.q, ref, rtol=0, atol=1e-15)  # tanh's last bit may differ by position
+    assert np.all(st.q[~live] == 0.0)
+    assert np.array_equal(st.b[live], b[live]) and np.all(st.b[~live] == cal.b)

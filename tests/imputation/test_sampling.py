@@ -188,3 +188,44 @@ def test_closed_gate_gives_empty_hypotheses_and_the_same_q():
     np.testing.assert_array_equal(q_closed.q, q_open.q)  # q is reported either way
     _, forced = impute(det, com, blind, lk, closed, robot_pos=robot, cfg=cfg, rng=np.random.default_rng(7), gate=False)
     assert [len(h) for h in forced] == [len(h) for h in open_h]  # gate=False: the paper's always-impute
+
+
+def test_update_tables_hold_every_offset_an_agent_changes():
+    """The tables cover only the agent's square: read at any (dy, dx) of the grid's rows they must
+    give the tie box, the body exclusion and the claim by their definitions (0 outside)."""
+    import math
+
+    from socialfg.imputation.sampling import _UpdateTables
+
+    det, com, blind, lk = _random_scene()
+    cpm = GRID.cells_per_m
+    for cal in (Calibration(1.0, 0.0, label_radius_m=0.5),
+                Calibration(1.0, 0.0, label_radius_m=4.0),  # a claim wider than the tie box
+                Calibration(1.0, 0.0, target="kernel", kernel_sigma_m=0.5)):
+        cfg = ImputationConfig(min_separation_m=0.4)
+        st = build_state(det, com, blind, lk, cal, cfg=cfg)
+        tab = _UpdateTables(st, lk, cal, cfg, width=GRID.shape[1])
+        m = tab.m
+        dy, dx = np.mgrid[-m:m + 1, -GRID.shape[1] + 1:GRID.shape[1]]
+        dy, dx = dy.ravel(), dx.ravel()
+        off = tab.offsets(dy.copy(), dx.copy())
+        d2 = (dy**2 + dx**2).astype(float)
+        assert np.array_equal(tab.exclusion[off], d2 <= (0.4 * cpm) ** 2)
+        reach2 = float(np.max(np.sum(st.claim_offsets**2, axis=1)))
+        if cal.target == "kernel":
+            want = np.where(d2 <= reach2, np.exp(-d2 / (2 * (0.5 * cpm) ** 2)), 0.0)
+        else:
+            from socialfg.imputation.occupancy import disk_overlap_fraction
+            want = np.where(d2 <= reach2, disk_overlap_fraction(np.sqrt(d2) / cpm, cal.label_radius_m), 0.0)
+        assert np.array_equal(tab.claim[off], want)
+        if cal.label_radius_m == 4.0:
+            assert tab.mx > m and math.isclose(tab.mx, math.ceil(math.sqrt(reach2)))
+        box = lk.centered_box(cpm, float(st.heading[1]))
+        inside = np.abs(dx) <= m
+        want_a = np.zeros(len(dy))
+        want_a[inside] = box[1][dy[inside] + m, dx[inside] + m]
+        absent, diff = tab.box(1)
+        assert np.array_equal(absent[off], want_a)
+        want_d = np.zeros(len(dy))
+        want_d[inside] = box[2][dy[inside] + m, dx[inside] + m]
+        assert np.array_equal(diff[off], want_d)
