@@ -21,7 +21,7 @@ from socialfg.learning import learn_model
 from socialfg.pipeline import tie_lookup
 from socialfg.simulation import eval_frames, robot_frames
 from socialfg.types import Trajectories
-from socialfg.imputation import impute, walkable_on_grid
+from socialfg.imputation import impute, q_support, walkable_on_grid
 from socialfg.ties import build_communities, find_communities
 from socialfg.ties.territory import territory
 
@@ -119,15 +119,18 @@ def _frame_samples(traj, obstacles, robot_frames_of, *, model, cfg: Config, hypo
                     rec[(k, None)] = (t[k], None)
             rec[("tracking_fg", None)] = (t.get("tracking_fg", 0.0), t.get("tracking_fg_ref") if reference else None)
             det = obs.detections
-            comm, ms_comm = _time(build_communities, det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+            wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
+            live = q_support(obs.blind, wmask, cfg.imputation)  # the cells impute_frame asks for
+            comm, ms_comm = _time(build_communities, det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities,
+                                  cells=live)
             ms_comm_ref = None
-            if reference:  # the numpy kNN vote
+            if reference:  # the numpy kNN vote on the same cells
                 t_ref = time.perf_counter()
                 labels, cvel = find_communities(obs.strong, det.vel)
-                territory(det.pos, det.vel, labels, len(cvel), obs.blind.grid, cfg=cfg.communities, compiled=False)
+                territory(det.pos, det.vel, labels, len(cvel), obs.blind.grid, cfg=cfg.communities, compiled=False,
+                          cells=live)
                 ms_comm_ref = 1e3 * (time.perf_counter() - t_ref)
             rec[("communities_territory", None)] = (ms_comm, ms_comm_ref)
-            wmask = walkable_on_grid(model.walkable, obs.blind.grid) if model.walkable is not None else None
             for h in hypotheses:
                 icfg = dataclasses.replace(cfg.imputation, hypotheses=h)
                 seed = int(rng.integers(2**31))  # the fast and the reference imputation draw the same crowds

@@ -101,6 +101,16 @@ def logit_offset(calibration: Calibration, grid: GridSpec, det_pos: NDArray,
     return out
 
 
+def q_support(blind: BlindSpotGrid, walkable: NDArray | None, cfg: ImputationConfig) -> NDArray:
+    """(H, W) bool: the cells where q can be above 0, before the body exclusion of the detections
+    (``p_unseen > 0``, and walkable when the prior is used): :func:`build_state`'s ``base > 0``
+    lies inside it, so the territories are only needed there (``build_communities(cells=)``)."""
+    out = np.asarray(blind.p_unseen) > 0
+    if walkable is not None and cfg.use_walkable:
+        out &= np.asarray(walkable, dtype=bool)
+    return out
+
+
 def agent_headings(vel: NDArray, labels: NDArray, community_velocity: NDArray) -> NDArray:
     """Heading of each agent, for rotating its tie maps (paper Eq. social-tie, :math:`R_i`).
 

@@ -32,6 +32,7 @@ from socialfg.evaluation.metrics import hidden_people, occupancy_mse
 from socialfg.imputation import (
     calibration_samples,
     fit_calibration,
+    q_support,
     walkable_map,
     walkable_on_grid,
 )
@@ -195,7 +196,8 @@ def _calibration_data(train: Trajectories, scene: Scene, ties: TieModel, walk: W
             for view, into in out.items():
                 obs = seen if view is None else with_belief(seen, view)
                 det = obs.detections
-                comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
+                comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities,
+                                         cells=q_support(obs.blind, wmask, cfg.imputation))
                 hidden = hidden_people(obs.gt_pos, det.pos, radius_m=cfg.evaluation.match_radius_m)
                 f, lab = calibration_samples(det, comm, obs.blind, lookup, obs.gt_pos[hidden],
                                              robot_pos=obs.robot_pos, cfg=cfg.imputation, walkable=wmask,

@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from socialfg.config import Config
-from socialfg.imputation import impute, walkable_on_grid
+from socialfg.imputation import impute, q_support, walkable_on_grid
 from socialfg.pipeline.robot import PerceivedFrame
 from socialfg.ties import build_communities
 from socialfg.ties.lookup import TieLookup
@@ -35,18 +35,22 @@ def impute_frame(obs: PerceivedFrame, model: SocialModel, lookup: TieLookup, *, 
     receives the ms of ``communities`` and of ``imputation`` (the walkable read included).
 
     Returns:
-        (communities, occupancy q before any virtual agent, hypotheses).
+        (communities (territories on :func:`~socialfg.imputation.q_support`'s cells only, 0
+        elsewhere), occupancy q before any virtual agent, hypotheses).
     """
     det = obs.detections
     t0 = time.perf_counter()
-    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities)
-    t1 = time.perf_counter()
     wmask = walkable if walkable is not None else walkable_mask(model, obs)
+    t1 = time.perf_counter()
+    # territories only where q can be above 0: the imputation reads them nowhere else
+    comm = build_communities(det.pos, det.vel, obs.strong, obs.blind.grid, cfg=cfg.communities,
+                             cells=q_support(obs.blind, wmask, cfg.imputation))
+    t2 = time.perf_counter()
     occ, hyps = impute(det, comm, obs.blind, lookup, model.calibration, robot_pos=obs.robot_pos,
                        robot_heading=obs.robot_heading, cfg=cfg.imputation, walkable=wmask, rng=rng, gate=gate)
     if timing is not None:
-        timing["communities"] = 1e3 * (t1 - t0)
-        timing["imputation"] = 1e3 * (time.perf_counter() - t1)
+        timing["communities"] = 1e3 * (t2 - t1)
+        timing["imputation"] = 1e3 * (t1 - t0 + time.perf_counter() - t2)
     return comm, occ, hyps
 
 

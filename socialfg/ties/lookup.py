@@ -55,6 +55,15 @@ NODE_QUANTUM: Final = 2.0**-20  # raster cells: agent-frame coordinates are snap
 _SNAP: Final = 1.5 * 2.0**52 * NODE_QUANTUM  # x + _SNAP - _SNAP rounds x to a multiple of NODE_QUANTUM
 
 
+def _agent_cells(grid: GridSpec, pos: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """Row and column (M,) int64 of each agent's cell (may lie off the grid) and that cell's
+    centre (M, 2), metres: the tie maps are read from the centre, shifted by the agent's offset."""
+    cpm = grid.cells_per_m
+    iy = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)
+    ix = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)
+    return iy, ix, np.stack([grid.origin[0] + (ix + 0.5) / cpm, grid.origin[1] + (iy + 0.5) / cpm], axis=1)
+
+
 def nearest_node(a: NDArray) -> NDArray:
     """The nearest raster node of agent-frame coordinates ``a`` (raster cells from the agent), in place.
 
@@ -277,9 +286,7 @@ class TieLookup:
         cpm = grid.cells_per_m
         self.disk_offsets(cpm)
         oy, ox = self._disk_cache_f[float(cpm)]
-        iy = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)
-        ix = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)
-        centre = np.stack([grid.origin[0] + (ix + 0.5) / cpm, grid.origin[1] + (iy + 0.5) / cpm], axis=1)
+        iy, ix, centre = _agent_cells(grid, pos)
         ls, la = self._offset_log(oy, ox, cpm, heading, centre - pos)
         return iy, ix, ls, la
 
@@ -307,8 +314,7 @@ class TieLookup:
         m = int(np.abs(off).max()) if len(off) else 0
         in_disk = np.zeros((2 * m + 1, 2 * m + 1), dtype=bool)
         in_disk[off[:, 0] + m, off[:, 1] + m] = True
-        iy = np.floor((pos[:, 1] - grid.origin[1]) * cpm).astype(np.int64)
-        ix = np.floor((pos[:, 0] - grid.origin[0]) * cpm).astype(np.int64)
+        iy, ix, centre = _agent_cells(grid, pos)
         cy, cx = np.divmod(np.asarray(cells, dtype=np.int64), grid.shape[1])
         dy = cy[None, :] - iy[:, None]
         dx = cx[None, :] - ix[:, None]
@@ -318,7 +324,6 @@ class TieLookup:
         empty = np.zeros(0)
         if not len(agent):
             return agent.astype(np.int64), cell.astype(np.int64), empty, empty
-        centre = np.stack([grid.origin[0] + (ix + 0.5) / cpm, grid.origin[1] + (iy + 0.5) / cpm], axis=1)
         ls, la = self._offset_log(dy[agent, cell].astype(np.float64)[:, None], dx[agent, cell].astype(np.float64)[:, None],
                                   cpm, heading[agent], (centre - pos)[agent])
         return agent.astype(np.int64), cell.astype(np.int64), ls[:, 0], la[:, 0]

@@ -61,7 +61,7 @@ def mahalanobis_sq(x: NDArray, y: NDArray, vel: NDArray, *, alpha: float, beta: 
 
 
 def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpec, *,
-              cfg: CommunityConfig, compiled: bool = True) -> NDArray:
+              cfg: CommunityConfig, compiled: bool = True, cells: NDArray | None = None) -> NDArray:
     r"""Territory :math:`\phi_k(x)` of every community on a grid, paper §Communities.
 
     For every cell centre x, the squared Mahalanobis distance (:func:`mahalanobis_sq`) to every
@@ -83,8 +83,12 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
         grid: the grid (H, W).
         cfg: ``alpha``, ``beta``, ``knn_k``.
         compiled: the numba kNN vote when numba is present (false: the numpy path, the reference).
+        cells: (H, W) bool, the cells whose vote is wanted (the imputation reads phi only where
+            q can be above 0, about 5 % of a dense frame's grid); each is the full grid's value,
+            the other cells are 0. None = every cell.
     Returns:
-        (K, H, W) float64 in [0, 1], summing to 1 over K in every cell ((0, H, W) when M = 0).
+        (K, H, W) float64 in [0, 1], summing to 1 over K in every cell of ``cells`` ((0, H, W)
+        when M = 0).
     Raises:
         ShapeError: shapes differ, or labels outside [0, k).
     """
@@ -102,6 +106,10 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
         if k != 0:
             raise ShapeError(f"territory: {k} communities but no agents")
         return np.zeros((0, h, w))
+    if cells is not None:
+        cells = np.asarray(cells, dtype=bool)
+        if cells.shape != (h, w):
+            raise ShapeError(f"territory: cells mask {cells.shape} != grid {(h, w)}")
 
     # The scaled components are separable in x and y, so only two (H, W, M) adds and one sum of
     # squares touch the full grid; float32 is ample for ranking neighbours.
@@ -114,24 +122,28 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
     cy = (ys * (u[:, 0] * sc)).astype(np.float32)
     cx = (xs * (u[:, 1] * sc)).astype(np.float32)
     n = min(cfg.knn_k, m)
+    want = np.ones((h, w), dtype=bool) if cells is None else cells
     if compiled and HAVE_NUMBA and n < m:  # compiled kNN vote, the same float32 distances (issue 12)
-        return np.ascontiguousarray(_knn_counts(ay, ax, cy, cx, lab, k, n).transpose(2, 0, 1))
-    along = ay[:, None, :] + ax
-    across = cy[:, None, :] - cx
+        return np.ascontiguousarray(_knn_counts(ay, ax, cy, cx, lab, k, n, want).transpose(2, 0, 1))
+    rows, cols = np.nonzero(want)
+    along = ay[rows] + ax[cols]  # (cells, M): the same float32 sums as the full (H, W, M) grid
+    across = cy[rows] - cx[cols]
     np.square(along, out=along)
     np.square(across, out=across)
     along += across
-    dist = along.reshape(h * w, m)
+    dist = along
     if n < m:
         nth = np.partition(dist, n - 1, axis=1)[:, n - 1:n]
         below, tied = dist < nth, dist == nth
     else:
         below, tied = np.ones_like(dist, dtype=bool), np.zeros_like(dist, dtype=bool)
-    cell = k * np.arange(h * w)[:, None]
-    n_below = np.bincount((lab + cell)[below], minlength=k * h * w).reshape(h * w, k)
-    n_tied = np.bincount((lab + cell)[tied], minlength=k * h * w).reshape(h * w, k)
-    phi = _vote_fractions(n_below.astype(np.float64), n_tied.astype(np.float64), n)
-    return np.ascontiguousarray(phi.T.reshape(k, h, w))
+    nc = len(rows)
+    cell = k * np.arange(nc)[:, None]
+    n_below = np.bincount((lab + cell)[below], minlength=k * nc).reshape(nc, k)
+    n_tied = np.bincount((lab + cell)[tied], minlength=k * nc).reshape(nc, k)
+    phi = np.zeros((k, h, w))
+    phi[:, rows, cols] = _vote_fractions(n_below.astype(np.float64), n_tied.astype(np.float64), n).T
+    return phi
 
 
 def _vote_fractions(n_below: NDArray, n_tied: NDArray, n: int) -> NDArray:
@@ -148,10 +160,10 @@ def _vote_fractions(n_below: NDArray, n_tied: NDArray, n: int) -> NDArray:
 
 
 @njit(cache=True, nogil=True)
-def _knn_counts(ay, ax, cy, cx, lab, k, n):  # pragma: no cover - compiled
-    """(H, W, K) territories from the ``n`` nearest agents per cell, the float32 distances of the
-    numpy path: a first pass finds the n-th distance, a second counts the agents below and at it
-    (then :func:`_vote_fractions`' arithmetic)."""
+def _knn_counts(ay, ax, cy, cx, lab, k, n, want):  # pragma: no cover - compiled
+    """(H, W, K) territories from the ``n`` nearest agents per cell of ``want`` (0 elsewhere), the
+    float32 distances of the numpy path: a first pass finds the n-th distance, a second counts the
+    agents below and at it (then :func:`_vote_fractions`' arithmetic)."""
     h, m = ay.shape
     w = ax.shape[0]
     out = np.zeros((h, w, k))
@@ -160,6 +172,8 @@ def _knn_counts(ay, ax, cy, cx, lab, k, n):  # pragma: no cover - compiled
     n_tied = np.zeros((1, k))
     for i in range(h):
         for j in range(w):
+            if not want[i, j]:
+                continue
             filled = 0
             for a in range(m):
                 al = ay[i, a] + ax[j, a]
@@ -217,7 +231,7 @@ def community_of(phi: NDArray) -> NDArray:
 
 
 def build_communities(pos: NDArray, vel: NDArray, strong: NDArray, grid: GridSpec, *,
-                      cfg: CommunityConfig) -> Communities:
+                      cfg: CommunityConfig, cells: NDArray | None = None) -> Communities:
     """Communities of the detections and their territories on ``grid``, paper §Communities.
 
     Args:
@@ -226,9 +240,10 @@ def build_communities(pos: NDArray, vel: NDArray, strong: NDArray, grid: GridSpe
         strong: (M, M) bool, strong ties among them.
         grid: the grid of the territories.
         cfg: the territory parameters.
+        cells: (H, W) bool, the cells whose territories are needed (:func:`territory`; None = all).
     Returns:
         :class:`~socialfg.types.Communities` with labels, velocities and territories.
     """
     labels, velocity = find_communities(strong, vel)
-    phi = territory(pos, vel, labels, len(velocity), grid, cfg=cfg)
+    phi = territory(pos, vel, labels, len(velocity), grid, cfg=cfg, cells=cells)
     return Communities(labels=labels, velocity=velocity, territory=phi, grid=grid)

@@ -162,3 +162,22 @@ def test_a_tie_at_the_kth_distance_is_shared_whatever_the_listing_order(compiled
         if perm == [0, 1, 2, 3]:
             first = phi
         np.testing.assert_array_equal(phi, first)
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["numba", "numpy"])
+def test_territory_on_chosen_cells_is_the_full_grid_vote_there_and_zero_elsewhere(compiled):
+    rng = np.random.default_rng(4)
+    grid = GridSpec.around(np.zeros(2), half_size_m=6.0, cells_per_m=8.0)
+    pos = rng.uniform(-5, 5, (25, 2))
+    vel = rng.normal(size=(25, 2))
+    vel[:3] = 0.0  # still agents: Sigma = beta I
+    lab = np.arange(25) % 4
+    full = territory(pos, vel, lab, 4, grid, cfg=CFG, compiled=compiled)
+    mask = rng.random(grid.shape) < 0.07
+    part = territory(pos, vel, lab, 4, grid, cfg=CFG, compiled=compiled, cells=mask)
+    assert np.array_equal(part[:, mask], full[:, mask]) and np.all(part[:, ~mask] == 0.0)
+    np.testing.assert_allclose(part[:, mask].sum(axis=0), 1.0)
+    comm = build_communities(pos, vel, np.zeros((25, 25), bool), grid, cfg=CFG, cells=mask)
+    assert comm.territory.shape == (comm.k, *grid.shape) and np.all(comm.territory[:, ~mask] == 0.0)
+    with pytest.raises(ShapeError):
+        territory(pos, vel, lab, 4, grid, cfg=CFG, cells=mask[:-1])
