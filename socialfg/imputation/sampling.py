@@ -94,9 +94,9 @@ class _UpdateTables:
         if out is None:
             box = self.lookup.centered_box(self.cpm, float(self.state.heading[community]))
             m, mx = self.m, self.mx
-            pad = np.zeros((2, (2 * m + 1) * self.row + 1))
-            pad[:, :-1].reshape(2, 2 * m + 1, self.row)[:, :, mx - m:mx + m + 1] = box[1:3]
-            out = (pad[0], pad[1])
+            square = np.zeros((2, 2 * m + 1, self.row))
+            square[:, :, mx - m:mx + m + 1] = box[1:3]
+            out = (np.append(square[0].ravel(), 0.0), np.append(square[1].ravel(), 0.0))
             self._boxes[community] = out
         return out
 

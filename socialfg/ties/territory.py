@@ -111,8 +111,8 @@ def territory(pos: NDArray, vel: NDArray, labels: NDArray, k: int, grid: GridSpe
         if cells.shape != (h, w):
             raise ShapeError(f"territory: cells mask {cells.shape} != grid {(h, w)}")
 
-    # The scaled components are separable in x and y, so only two (H, W, M) adds and one sum of
-    # squares touch the full grid; float32 is ample for ranking neighbours.
+    # The scaled components are separable in x and y, so only two (cells, M) adds and one sum of
+    # squares touch the wanted cells; float32 is ample for ranking neighbours.
     u, inv_along, inv_across = _inverse_axes(v, cfg.alpha, cfg.beta)
     sa, sc = np.sqrt(inv_along), np.sqrt(inv_across)
     xs = grid.xs()[:, None] - p[:, 0]  # (W, M)
