@@ -233,25 +233,35 @@ def _id_ceiling(mot: MotScorer) -> dict:
     return out
 
 
-def _bridgeable(run: dict, out: list, *, window_s: float = 3.0) -> tuple[int, int, int]:
-    """Hidden people (within 8 m, no raw detection within 0.5 m) that a detection saw within
-    ``window_s`` before *and* after: the ones hindsight can place. Returns (hidden, bridgeable,
-    bridgeable with a smoothed track within 0.5 m)."""
+def _detected(run: dict) -> tuple[np.ndarray, dict[int, list[float]], list[np.ndarray]]:
+    """Scan times, the times each person had a raw detection within 0.5 m, and per scan the indices
+    (into ``run["gt"][f]``) of the people detected."""
     t = np.array([s.t for s in run["steps"]])
     seen: dict[int, list[float]] = {}
-    hid = []
+    matched = []
     for f, step in enumerate(run["steps"]):
         gt = run["gt"][f]
         ia, _ = match_points(gt[:, 2:4], step.detections.pos, radius_m=MATCH_M)
         for g in gt[ia, 1].astype(np.int64):
             seen.setdefault(int(g), []).append(t[f])
-        h = np.ones(len(gt), bool)
-        h[ia] = False
-        h &= np.linalg.norm(gt[:, 2:4] - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
-        hid.append(h)
+        matched.append(ia)
+    return t, seen, matched
+
+
+def _near_robot(run: dict, f: int) -> np.ndarray:
+    return np.linalg.norm(run["gt"][f][:, 2:4] - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
+
+
+def _bridgeable(run: dict, out: list, detected: tuple, *, window_s: float = 3.0) -> tuple[int, int, int]:
+    """Hidden people (within 8 m, no raw detection within 0.5 m) that a detection saw within
+    ``window_s`` before *and* after: the ones hindsight can place. ``detected``: :func:`_detected`
+    of the run. Returns (hidden, bridgeable, bridgeable with a smoothed track within 0.5 m)."""
+    t, seen, matched = detected
     n_h = n_b = n_c = 0
-    for f, h in enumerate(hid):
+    for f, ia in enumerate(matched):
         gt = run["gt"][f]
+        h = _near_robot(run, f)
+        h[ia] = False
         for i in np.flatnonzero(h):
             n_h += 1
             ts = np.asarray(seen.get(int(gt[i, 1]), []))
@@ -266,37 +276,26 @@ def _bridgeable(run: dict, out: list, *, window_s: float = 3.0) -> tuple[int, in
 HINDSIGHT_CLASSES = ("detected now", "both sides 3 s", "one side 1 s", "one side 3 s", "neither")
 
 
-def _hindsight_ceiling(run: dict, out: list) -> np.ndarray:
+def _hindsight_ceiling(run: dict, out: list, detected: tuple) -> np.ndarray:
     """What hindsight can add to the hidden-person recall through tracks alone.
 
     Hidden as in the evaluation (people within 8 m that Vanilla-MOT's tracks miss). Each hidden
     person of each frame falls into one class of ``HINDSIGHT_CLASSES`` by the raw detections of that
-    person: detected in this scan; detected within 3 s before *and* after (what a smoother can
-    bridge); on one side only, within 1 s or within 3 s (what a coast can reach); neither. Returns
-    (5, 3) int counts per class: hidden, covered by a smoothed track within 0.5 m, covered by an fg
-    track within 0.5 m."""
-    t = np.array([s.t for s in run["steps"]])
-    seen: dict[int, list[float]] = {}
-    now: list[set[int]] = []
-    hid = []
-    for f, step in enumerate(run["steps"]):
-        gt = run["gt"][f]
-        ia, _ = match_points(gt[:, 2:4], step.detections.pos, radius_m=MATCH_M)
-        ids = gt[ia, 1].astype(np.int64).tolist()
-        for g in ids:
-            seen.setdefault(int(g), []).append(t[f])
-        now.append(set(ids))
-        h = np.ones(len(gt), bool)
-        h[match_points(gt[:, 2:4], run["van"][f][:, 2:4], radius_m=MATCH_M)[0]] = False
-        h &= np.linalg.norm(gt[:, 2:4] - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
-        hid.append(h)
+    person (``detected``: :func:`_detected` of the run): detected in this scan; detected within 3 s
+    before *and* after (what a smoother can bridge); on one side only, within 1 s or within 3 s
+    (what a coast can reach); neither. Returns (5, 3) int counts per class: hidden, covered by a
+    smoothed track within 0.5 m, covered by an fg track within 0.5 m."""
+    t, seen, matched = detected
     counts = np.zeros((len(HINDSIGHT_CLASSES), 3), np.int64)
-    for f, h in enumerate(hid):
+    for f, ia in enumerate(matched):
         gt = run["gt"][f]
+        now = set(gt[ia, 1].astype(np.int64).tolist())
+        h = _near_robot(run, f)
+        h[match_points(gt[:, 2:4], run["van"][f][:, 2:4], radius_m=MATCH_M)[0]] = False
         for i in np.flatnonzero(h):
             g = int(gt[i, 1])
             dt = np.asarray(seen.get(g, [])) - t[f]
-            if g in now[f]:
+            if g in now:
                 c = 0
             elif np.any((dt < 0) & (dt >= -3.0)) and np.any((dt > 0) & (dt <= 3.0)):
                 c = 1
@@ -351,8 +350,9 @@ def score(args, cfg) -> dict:
                 near = np.linalg.norm(tr.pos - run["robot_pos"][f], axis=1) <= HIDDEN_RADIUS_M
                 sc["fg_offline"].add(gid, gpos, in_range, tr.track_id + off, tr.pos, hidden=hidden,
                                      bridged=(tr.status == TrackStatus.BRIDGED) & near)
-            ceiling += _bridgeable(run, out)
-            hindsight += _hindsight_ceiling(run, out)
+            detected = _detected(run)
+            ceiling += _bridgeable(run, out, detected)
+            hindsight += _hindsight_ceiling(run, out, detected)
             for v in sc.values():
                 if v.hota is not None:
                     v.hota.end_sequence()

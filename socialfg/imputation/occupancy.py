@@ -72,12 +72,12 @@ def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells
 
 
 def logit_offset(calibration: Calibration, grid: GridSpec, det_pos: NDArray,
-                 robot_pos: NDArray | None, where: NDArray | None = None) -> float | NDArray:
+                 robot_pos: NDArray | None, cells: NDArray | None = None) -> float | NDArray:
     """The calibrated logit's offset: ``b``, plus ``sum_i context[i] * feature_i(x)`` (H, W) when the
     calibration has context coefficients (:func:`context_features`).
 
-    ``where``: (H, W) bool, the cells whose offset is needed (q's ``base > 0``: q is 0 elsewhere
-    whatever the offset); the other cells get ``b`` alone. None = every cell.
+    ``cells``: flat (row-major) indices of the cells whose offset is needed (q's ``base > 0``: q
+    is 0 elsewhere whatever the offset); the other cells get ``b`` alone. None = every cell.
 
     Raises:
         ShapeError: a calibration with context coefficients but no ``robot_pos``.
@@ -91,9 +91,8 @@ def logit_offset(calibration: Calibration, grid: GridSpec, det_pos: NDArray,
         raise ShapeError(f"occupancy: Calibration.context has {len(coef)} coefficients, expected "
                          f"{len(CONTEXT_FEATURES)} ({', '.join(CONTEXT_FEATURES)})")
     coef_arr = np.asarray(coef, dtype=np.float64)
-    if where is None:
+    if cells is None:
         return float(calibration.b) + np.tensordot(coef_arr, context_features(grid, det_pos, robot_pos), axes=1)
-    cells = np.flatnonzero(np.asarray(where, dtype=bool).ravel())
     out = np.full(grid.shape, float(calibration.b))
     if len(cells):
         out.ravel()[cells] = float(calibration.b) + np.tensordot(
@@ -353,7 +352,7 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
     if m and cfg.tie_evidence and len(cells):
         L.reshape(kk, -1)[:, cells] = detection_logs_at(
             grid, lookup, detections.pos, agent_headings(detections.vel, labels, velocity), labels, kk, cells)
-    a, b = float(calibration.a), logit_offset(calibration, grid, detections.pos, robot_pos, where=base > 0)
+    a, b = float(calibration.a), logit_offset(calibration, grid, detections.pos, robot_pos, cells=cells)
     phi_half = 0.5 * phi
     phi_sum_half = phi_half.sum(axis=0)
     q = np.zeros((h, w))
