@@ -193,6 +193,9 @@ class ImputationConfig:
     fast_kernel: bool = True  # Alg. 1's loop compiled with numba (issue 12); false = the numpy loop (reference)
     gate_per_source: bool = True  # pooled models: no source recording may lose where the gate opens (issue 11)
     context_features: bool = True  # calibrate q on the tie product plus the cell's context; false = tie product only
+    # with context_features, also the scan's shadow at the cell (socialfg.imputation.shadow): what the
+    # ray's return is (a believed person or not) and how deep behind it the cell lies
+    shadow_features: bool = False
     # re-fit the scale and offset of q's logit on the validation part's simulated robots (later in
     # time than the training part: crowd density drifts over a run); false = the training fit as is
     recalibrate: bool = True

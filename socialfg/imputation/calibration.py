@@ -27,7 +27,7 @@ from scipy.special import expit
 
 from socialfg.config import ImputationConfig
 from socialfg.errors import ConvergenceError, ShapeError
-from socialfg.imputation.occupancy import CONTEXT_FEATURES, build_state, context_features
+from socialfg.imputation.occupancy import BASE_CONTEXT_FEATURES, CONTEXT_FEATURES, build_state, context_features
 from socialfg.imputation.sampling import disk_cells
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections
@@ -196,7 +196,8 @@ def calibration_samples(detections: Detections, communities: Communities, blind:
     kstar = np.argmax(st.phi.reshape(kk, -1)[:, cells], axis=0)
     feat = st.L.reshape(kk, -1)[kstar, cells]
     if context:
-        ctx = context_features(grid, detections.pos, robot_pos, cells=cells)
+        n = len(CONTEXT_FEATURES) if cfg.shadow_features else len(BASE_CONTEXT_FEATURES)
+        ctx = context_features(grid, detections.pos, robot_pos, cells=cells, n=n, shadow_range=blind.shadow_range)
         feat = np.column_stack([feat, ctx.T])
     hp = np.asarray(hidden_pos, dtype=np.float64).reshape(-1, 2)
     iy, ix = np.divmod(cells, w)

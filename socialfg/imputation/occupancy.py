@@ -28,36 +28,56 @@ from numpy.typing import NDArray
 
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
+from socialfg.imputation.shadow import SHADOW_FEATURES, shadow_features
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections, GridSpec, OccupancyGrid
 
 logger = logging.getLogger(__name__)
 
 STILL_SPEED_MPS: Final = 0.1  # below this a detection's heading comes from its community
-#: Context features of a cell (beyond the paper), in the order of ``Calibration.context``.
-CONTEXT_FEATURES: Final = ("dist_nearest_m", "log1p_count_2m", "dist_robot_m")
+#: The first context features of a cell (beyond the paper): what a calibration with 3 context
+#: coefficients uses (every model learned before the shadow features).
+BASE_CONTEXT_FEATURES: Final = ("dist_nearest_m", "log1p_count_2m", "dist_robot_m")
+#: Context features of a cell, in the order of ``Calibration.context``: the base ones, then the scan's
+#: shadow (:mod:`socialfg.imputation.shadow`, ``imputation.shadow_features``). A calibration holds
+#: the coefficients of the first 3 or of all of them.
+CONTEXT_FEATURES: Final = BASE_CONTEXT_FEATURES + SHADOW_FEATURES
 CONTEXT_COUNT_RADIUS_M: Final = 2.0
 CONTEXT_MAX_DIST_M: Final = 8.0  # distances are capped here (the LiDAR range)
 
 
-def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells: NDArray | None = None) -> NDArray:
-    r"""(3, H, W) context of every cell, or (3, n) of the flat ``cells``: what the robot sees
-    around it (beyond the paper).
+def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells: NDArray | None = None, *,
+                     n: int = len(BASE_CONTEXT_FEATURES), shadow_range: NDArray | None = None) -> NDArray:
+    r"""(n, H, W) context of every cell, or (n, len(cells)) of the flat ``cells``: what the robot
+    sees around it (beyond the paper); the first ``n`` of :data:`CONTEXT_FEATURES`.
 
     1. distance to the nearest detection, metres, capped at :data:`CONTEXT_MAX_DIST_M`;
     2. :math:`\log(1 + n)`, n = detections within :data:`CONTEXT_COUNT_RADIUS_M` of the cell;
-    3. distance to the robot, metres, capped at :data:`CONTEXT_MAX_DIST_M`.
+    3. distance to the robot, metres, capped at :data:`CONTEXT_MAX_DIST_M`;
+    4. with ``n = len(CONTEXT_FEATURES)``: the scan's shadow at the cell
+       (:func:`socialfg.imputation.shadow.shadow_features`, from ``shadow_range``).
 
     Why: measured on HERMES training robots, the log tie product :math:`L` alone does not predict
     the hidden occupancy (correlation 0.02, because it sums over however many agents are near, so
     it mostly counts them); with the count beside it, and the two distances, the calibrated q's
-    held-out log loss drops from 0.683 (constant) to 0.553 (docs/choices.md).
+    held-out log loss drops from 0.683 (constant) to 0.553 (docs/choices.md). The shadow features:
+    docs/choices.md, "Shadow features".
+
+    Raises:
+        ShapeError: ``n`` is neither 3 nor ``len(CONTEXT_FEATURES)``, or the shadow is asked for
+            without ``shadow_range`` (a blind grid not made from a scan).
     """
-    c = grid.centers().reshape(-1, 2)
-    if cells is not None:  # each cell's features are computed alone: the same values as on the full grid
-        c = c[np.asarray(cells, dtype=np.int64)]
+    nb = len(BASE_CONTEXT_FEATURES)
+    if n not in (nb, len(CONTEXT_FEATURES)):
+        raise ShapeError(f"context_features: {n} features asked for; there are {nb} or {len(CONTEXT_FEATURES)} "
+                         f"({', '.join(CONTEXT_FEATURES)})")
+    if n > nb and shadow_range is None:
+        raise ShapeError("context_features: the shadow features need the blind grid's shadow_range "
+                         "(BlindSpotGrid made from a scan)")
+    flat = np.arange(grid.shape[0] * grid.shape[1]) if cells is None else np.asarray(cells, dtype=np.int64)
+    c = grid.centers().reshape(-1, 2)[flat]  # each cell's features are computed alone: the same values as on the full grid
     p = np.asarray(det_pos, dtype=np.float64).reshape(-1, 2)
-    out = np.empty((3, len(c)))
+    out = np.empty((n, len(c)))
     if len(p):
         # |c - p|^2 = |c|^2 - 2 c.p + |p|^2 as one matrix product (the (N, M, 2) broadcast was 10x slower)
         d2 = np.maximum((c * c).sum(1)[:, None] - 2.0 * (c @ p.T) + (p * p).sum(1)[None, :], 0.0)
@@ -68,35 +88,44 @@ def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells
         out[1] = 0.0
     out[2] = np.minimum(np.linalg.norm(c - np.asarray(robot_pos, dtype=np.float64).reshape(1, 2), axis=1),
                         CONTEXT_MAX_DIST_M)
-    return out if cells is not None else out.reshape(3, *grid.shape)
+    if n > nb:
+        out[nb:] = shadow_features(grid, p, robot_pos, shadow_range, flat)
+    return out if cells is not None else out.reshape(n, *grid.shape)
 
 
 def logit_offset(calibration: Calibration, grid: GridSpec, det_pos: NDArray,
-                 robot_pos: NDArray | None, cells: NDArray | None = None) -> float | NDArray:
+                 robot_pos: NDArray | None, cells: NDArray | None = None,
+                 shadow_range: NDArray | None = None) -> float | NDArray:
     """The calibrated logit's offset: ``b``, plus ``sum_i context[i] * feature_i(x)`` (H, W) when the
-    calibration has context coefficients (:func:`context_features`).
+    calibration has context coefficients (:func:`context_features`; 3 of them, or every one of
+    :data:`CONTEXT_FEATURES`, which needs ``shadow_range``).
 
     ``cells``: flat (row-major) indices of the cells whose offset is needed (q's ``base > 0``: q
     is 0 elsewhere whatever the offset); the other cells get ``b`` alone. None = every cell.
 
     Raises:
-        ShapeError: a calibration with context coefficients but no ``robot_pos``.
+        ShapeError: a calibration with context coefficients but no ``robot_pos``, a coefficient
+            count that is neither 3 nor ``len(CONTEXT_FEATURES)``, or shadow coefficients without
+            ``shadow_range``.
     """
     coef = tuple(calibration.context)
     if not coef or not any(coef):
         return float(calibration.b)
     if robot_pos is None:
         raise ShapeError("occupancy: this calibration uses context features; pass robot_pos")
-    if len(coef) != len(CONTEXT_FEATURES):
+    if len(coef) not in (len(BASE_CONTEXT_FEATURES), len(CONTEXT_FEATURES)):
         raise ShapeError(f"occupancy: Calibration.context has {len(coef)} coefficients, expected "
-                         f"{len(CONTEXT_FEATURES)} ({', '.join(CONTEXT_FEATURES)})")
+                         f"{len(BASE_CONTEXT_FEATURES)} ({', '.join(BASE_CONTEXT_FEATURES)}) or "
+                         f"{len(CONTEXT_FEATURES)} (with the shadow features)")
     coef_arr = np.asarray(coef, dtype=np.float64)
+    n = len(coef)
     if cells is None:
-        return float(calibration.b) + np.tensordot(coef_arr, context_features(grid, det_pos, robot_pos), axes=1)
+        return float(calibration.b) + np.tensordot(
+            coef_arr, context_features(grid, det_pos, robot_pos, n=n, shadow_range=shadow_range), axes=1)
     out = np.full(grid.shape, float(calibration.b))
     if len(cells):
         out.ravel()[cells] = float(calibration.b) + np.tensordot(
-            coef_arr, context_features(grid, det_pos, robot_pos, cells=cells), axes=1)
+            coef_arr, context_features(grid, det_pos, robot_pos, cells=cells, n=n, shadow_range=shadow_range), axes=1)
     return out
 
 
@@ -352,7 +381,8 @@ def build_state(detections: Detections, communities: Communities, blind: BlindSp
     if m and cfg.tie_evidence and len(cells):
         L.reshape(kk, -1)[:, cells] = detection_logs_at(
             grid, lookup, detections.pos, agent_headings(detections.vel, labels, velocity), labels, kk, cells)
-    a, b = float(calibration.a), logit_offset(calibration, grid, detections.pos, robot_pos, cells=cells)
+    a, b = float(calibration.a), logit_offset(calibration, grid, detections.pos, robot_pos, cells=cells,
+                                              shadow_range=blind.shadow_range)
     phi_half = 0.5 * phi
     phi_sum_half = phi_half.sum(axis=0)
     q = np.zeros((h, w))

@@ -91,7 +91,9 @@ class BlindSpotMapper:
         margin = 1.0 / grid.cells_per_m
         reach = np.where(np.isfinite(scan.ranges), scan.ranges - margin, cfg.range_max_m)
         seen = (rho >= cfg.range_min_m) & (rho <= np.minimum(reach, cfg.range_max_m)[idx]) & in_fov
-        return BlindSpotGrid(grid=grid, p_unseen=np.where(seen, 0.0, 1.0), seen_free=seen)
+        returned = np.where(np.isfinite(scan.ranges), scan.ranges, np.inf)  # NaN (unvalidated) = no return
+        shadow = np.where(in_fov, returned[idx], np.inf)
+        return BlindSpotGrid(grid=grid, p_unseen=np.where(seen, 0.0, 1.0), seen_free=seen, shadow_range=shadow)
 
 
 def blind_spot_grid(scan: Scan, grid: GridSpec, *, cfg: SensingConfig,

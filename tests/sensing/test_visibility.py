@@ -157,3 +157,27 @@ def test_blind_spot_matches_per_cell_loop(cfg):
     ref = _reference_blind_spot(scan, grid, cfg)
     assert np.sum(bsg.seen_free != ref) <= 2  # ties at exact half-ray bearings only
     assert 0.2 < ref.mean() < 0.9
+
+
+def _shadow(bsg, xy):
+    iy, ix, inside = bsg.grid.to_index(np.array([xy]))
+    assert inside[0]
+    return bsg.shadow_range[iy[0], ix[0]]
+
+
+def test_shadow_range_is_the_return_on_the_cells_ray():
+    """Behind a person the shadow range is the person's front surface; behind a wall the wall's
+    range; on a ray with no return, and outside a partial field of view, inf."""
+    walls = Obstacles(np.array([[[5.0, -8.0], [5.0, 8.0]]]))
+    cfg = replace(BODY, fov_deg=180.0, n_rays=720)
+    scan, _, _ = _scan([0.0, 0.0, 0.0], [[2.0, 0.0]], [1], cfg=cfg, walls=walls)
+    bsg = blind_spot_grid(scan, local_grid(np.zeros(2), cfg), cfg=cfg)
+    front = scan.ranges[np.argmin(np.abs(scan.angles))]
+    assert 1.6 < front < 2.0  # the body's front
+    assert _shadow(bsg, [3.5, 0.0]) == pytest.approx(front, abs=0.02)  # behind the person
+    assert _shadow(bsg, [6.0, 3.0]) == pytest.approx(5.0 / np.cos(np.arctan2(3.0, 6.0)), abs=0.03)  # the wall
+    assert np.isinf(_shadow(bsg, [-3.0, 0.5]))  # behind the robot: outside the 180 degree field of view
+    open_scan, _, _ = _scan([0.0, 0.0, 0.0], np.zeros((0, 2)), [], cfg=cfg)
+    assert np.isinf(blind_spot_grid(open_scan, local_grid(np.zeros(2), cfg), cfg=cfg).shadow_range).all()
+    cached = BlindSpotMapper(cfg=cfg)(scan, local_grid(np.zeros(2), cfg))
+    np.testing.assert_array_equal(cached.shadow_range, bsg.shadow_range)
