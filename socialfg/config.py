@@ -194,8 +194,9 @@ class ImputationConfig:
     gate_per_source: bool = True  # pooled models: no source recording may lose where the gate opens (issue 11)
     context_features: bool = True  # calibrate q on the tie product plus the cell's context; false = tie product only
     # with context_features, also the scan's shadow at the cell (socialfg.imputation.shadow): what the
-    # ray's return is (a believed person or not) and how deep behind it the cell lies
-    shadow_features: bool = False
+    # ray's return is (a believed person or not) and how deep behind it the cell lies; "all" of its
+    # features, only the "near" depth bins (within 1 m of the return), or "off"
+    shadow_features: str = "off"
     # re-fit the scale and offset of q's logit on the validation part's simulated robots (later in
     # time than the training part: crowd density drifts over a run); false = the training fit as is
     recalibrate: bool = True
@@ -370,6 +371,7 @@ _CHOICES = {
     "tracking.motion_model": ("ca", "cv"),
     "tracking.gate": ("mahalanobis", "distance"),
     "imputation.calibration_target": ("kernel", "disk"),
+    "imputation.shadow_features": ("off", "near", "all"),
     "graph.robust": GRAPH_ROBUST_CHOICES,
     "graph.backend": ("batched", "gtsam"),
 }

@@ -29,6 +29,7 @@ from socialfg.config import ImputationConfig
 from socialfg.errors import ConvergenceError, ShapeError
 from socialfg.imputation.occupancy import BASE_CONTEXT_FEATURES, CONTEXT_FEATURES, build_state, context_features
 from socialfg.imputation.sampling import disk_cells
+from socialfg.imputation.shadow import near_rows
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections
 
@@ -196,8 +197,13 @@ def calibration_samples(detections: Detections, communities: Communities, blind:
     kstar = np.argmax(st.phi.reshape(kk, -1)[:, cells], axis=0)
     feat = st.L.reshape(kk, -1)[kstar, cells]
     if context:
-        n = len(CONTEXT_FEATURES) if cfg.shadow_features else len(BASE_CONTEXT_FEATURES)
+        n = len(CONTEXT_FEATURES) if cfg.shadow_features != "off" else len(BASE_CONTEXT_FEATURES)
         ctx = context_features(grid, detections.pos, robot_pos, cells=cells, n=n, shadow_range=blind.shadow_range)
+        if cfg.shadow_features == "near":  # the other shadow rows constant 0: the fit gives them weight 0
+            keep = np.zeros(n, dtype=bool)
+            keep[: len(BASE_CONTEXT_FEATURES)] = True
+            keep[len(BASE_CONTEXT_FEATURES) + near_rows()] = True
+            ctx[~keep] = 0.0
         feat = np.column_stack([feat, ctx.T])
     hp = np.asarray(hidden_pos, dtype=np.float64).reshape(-1, 2)
     iy, ix = np.divmod(cells, w)

@@ -104,6 +104,15 @@ def shadow_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, shadow
     return out
 
 
+def near_rows() -> NDArray:
+    """Rows of :data:`SHADOW_FEATURES` that ``imputation.shadow_features = "near"`` keeps: the depth
+    bins within 1 m behind either kind of return (where the probe's signal is; the deeper bins
+    and the distance steps carry a density prior of the training part, which drifts)."""
+    nb = len(DEPTH_EDGES_M) + 1
+    k = int(np.searchsorted(np.asarray(DEPTH_EDGES_M), 1.0, side="right"))  # bins ending at or before 1 m
+    return np.r_[np.arange(k), nb + np.arange(k)]
+
+
 def _nearest_dist(a: NDArray, b: NDArray) -> NDArray:
     """(len(a),) distance from each point of ``a`` to the nearest of ``b`` (one matrix product)."""
     d2 = (a * a).sum(1)[:, None] - 2.0 * (a @ b.T) + (b * b).sum(1)[None, :]

@@ -5,7 +5,7 @@ import pytest
 from socialfg.errors import ShapeError
 from socialfg.imputation.occupancy import (BASE_CONTEXT_FEATURES, CONTEXT_FEATURES, context_features,
                                            logit_offset)
-from socialfg.imputation.shadow import DEPTH_EDGES_M, SHADOW_FEATURES, shadow_features
+from socialfg.imputation.shadow import DEPTH_EDGES_M, SHADOW_FEATURES, near_rows, shadow_features
 from socialfg.types import Calibration, GridSpec
 
 GRID = GridSpec(np.array([-4.0, -4.0]), 2.0, (16, 16))  # 0.5 m cells, centres at -3.75 .. 3.75
@@ -110,7 +110,7 @@ def test_calibration_samples_and_q_with_the_shadow_of_a_real_scan():
     r_edges, t_edges = np.linspace(0, 5, 21), np.linspace(-np.pi, np.pi, 37)
     u = np.full((20, 36), 1 / (np.pi * 25))
     lk = TieLookup(TieModel(r_edges, t_edges, u, u), cells_per_m=16, sensor_sigma_m=0.1)
-    icfg = ImputationConfig(r_nav_m=6.0, shadow_features=True)
+    icfg = ImputationConfig(r_nav_m=6.0, shadow_features="all")
     f, y = calibration_samples(det, com, blind, lk, people[1:], robot_pos=np.zeros(2), cfg=icfg, label_radius_m=0.5,
                                max_samples=10**6, context=True)
     assert f.shape[1] == 1 + len(CONTEXT_FEATURES)
@@ -120,9 +120,20 @@ def test_calibration_samples_and_q_with_the_shadow_of_a_real_scan():
     assert y[behind_untracked].mean() > 0.9  # right behind the untracked person's return: that person
     assert y[behind_tracked].mean() == 0.0  # in the tracked person's shadow nobody hides
     old, _ = calibration_samples(det, com, blind, lk, people[1:], robot_pos=np.zeros(2),
-                                 cfg=replace(icfg, shadow_features=False), label_radius_m=0.5, max_samples=10**6,
+                                 cfg=replace(icfg, shadow_features="off"), label_radius_m=0.5, max_samples=10**6,
                                  context=True)
     np.testing.assert_array_equal(old, f[:, :4])  # the base features unchanged
+    near, _ = calibration_samples(det, com, blind, lk, people[1:], robot_pos=np.zeros(2),
+                                  cfg=replace(icfg, shadow_features="near"), label_radius_m=0.5, max_samples=10**6,
+                                  context=True)
+    rows = 4 + near_rows()
+    assert [SHADOW_FEATURES[r - 4] for r in rows] == [
+        "behind_unexplained_0_0.3m", "behind_unexplained_0.3_0.6m", "behind_unexplained_0.6_1m",
+        "behind_person_0_0.3m", "behind_person_0.3_0.6m", "behind_person_0.6_1m"]
+    np.testing.assert_array_equal(near[:, rows], f[:, rows])
+    np.testing.assert_array_equal(near[:, :4], f[:, :4])
+    rest = np.setdiff1d(np.arange(4, f.shape[1]), rows)
+    assert not near[:, rest].any() and f[:, rest].any()
     coef = np.random.default_rng(0).normal(0, 0.3, len(CONTEXT_FEATURES))
     cal = Calibration(0.7, -0.2, context=tuple(coef))
     st = build_state(det, com, blind, lk, cal, cfg=icfg, robot_pos=np.zeros(2))
