@@ -252,7 +252,8 @@ class BlindSpotGrid:
         grid: the grid.
         p_unseen: (H, W) float64 in [0, 1]: 0 where the LiDAR saw free space, 1 where it could not see.
         seen_free: (H, W) bool, cells crossed by a ray before its hit.
-        shadow_range: (H, W) float64 metres or None: the range of the return on the ray nearest
+        shadow_range: (H, W) float32 metres or None (float32: it doubles no grid's memory, and a
+            micrometre is below any range noise): the range of the return on the ray nearest
             each cell's bearing from the scan's origin (``inf`` where that ray returned nothing or
             the cell is outside the field of view); what casts each cell's shadow
             (:mod:`socialfg.imputation.shadow`). None for a grid not made from a scan.
@@ -268,7 +269,7 @@ class BlindSpotGrid:
         _set(self, "seen_free", _check("BlindSpotGrid.seen_free", self.seen_free, self.grid.shape, bool))
         if self.shadow_range is not None:
             _set(self, "shadow_range", _check("BlindSpotGrid.shadow_range", self.shadow_range, self.grid.shape,
-                                              finite=False))
+                                              np.float32, finite=False))
 
 
 @dataclass(frozen=True, slots=True)
