@@ -4,7 +4,8 @@ The paper's :math:`p(o \mid v=0, c_k, Z)` is only "proportional to" the product 
 fit :math:`q = \sigma(a f + b + \sum_i c_i g_i(x))` with :math:`f = L_{k^*}(x)`, the log tie product
 of the most likely community :math:`k^* = \arg\max_k \phi_k(x)`, and (``imputation.context_features``)
 the cell's context :math:`g_i` (distance to the nearest detection, log count of detections within
-2 m, distance to the robot; ``occupancy.context_features``), on unseen cells of the *training*
+2 m, distance to the robot, and with ``imputation.shadow_features`` the scan's shadow;
+``occupancy.context_features``), on unseen cells of the *training*
 split, where the hidden people are known. Two targets (``Calibration.target``):
 
 * ``"kernel"`` (default): :math:`y(x) = \min(1, \sum_{p\,hidden} e^{-|x-p|^2 / 2\sigma^2})`, the
@@ -180,7 +181,9 @@ def calibration_samples(detections: Detections, communities: Communities, blind:
         max_samples: at most this many cells.
         context: also return the cells' context features (columns 1.. of the features).
     Returns:
-        features (n,) float64, or (n, 1 + 3) with ``context``, and labels (n,): bool for ``"disk"``, float in [0, 1] for ``"kernel"``
+        features (n,) float64, or with ``context`` (n, 1 + 3), or (n, 1 + len(CONTEXT_FEATURES)) when
+        ``cfg.shadow_features`` is not ``"off"`` (with ``"near"`` the shadow rows other than
+        :func:`~socialfg.imputation.shadow.near_rows` are 0), and labels (n,): bool for ``"disk"``, float in [0, 1] for ``"kernel"``
         (the clipped kernel sum of the hidden people, see the module docstring).
     """
     st = build_state(detections, communities, blind, lookup, Calibration(), cfg=cfg, walkable=walkable)
