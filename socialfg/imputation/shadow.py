@@ -8,11 +8,14 @@ right behind an unexplained return in walkable space stands, more often than any
 person nobody tracks; right behind a believed person stands almost nobody (that space is their
 own body and the gap the crowd keeps).
 
-Measured on the nested split of HERMES bo-360-090-090 (features of simulated robots in 0-40 % of
-the recording, scored on robots of 55-70 %; ``docs/choices.md``, "Shadow features"): the share of
-unseen cells within 0.5 m of a hidden person is 0.63-0.65 up to 0.6 m behind an unexplained return
-and 0.05-0.09 up to 1 m behind a believed person, against 0.32 on average; the tie product of the
+Measured on the nested split of HERMES bo-360-090-090 (``experiments/probe_shadow.py``: robots of
+55-70 % of the recording; ``docs/choices.md``, "Shadow features"): the share of unseen cells
+within 0.5 m of a hidden person is 0.60-0.62 up to 0.6 m behind an unexplained return and
+0.04-0.08 up to 1 m behind a believed person, against 0.30 on average; the tie product of the
 paper adds nothing there (its fitted slope is -0.02).
+
+Off by default (``imputation.shadow_features = "off"``): on bo-360-075-075 the gate opens with
+them and the later robots lose (docs/tuning.md).
 
 The features are indicators (a logistic over them is a step function of each), because the
 dependence on depth is not monotone: one-hot depth bins behind each kind of return, one for a ray
