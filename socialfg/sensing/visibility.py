@@ -91,8 +91,11 @@ class BlindSpotMapper:
         margin = 1.0 / grid.cells_per_m
         reach = np.where(np.isfinite(scan.ranges), scan.ranges - margin, cfg.range_max_m)
         seen = (rho >= cfg.range_min_m) & (rho <= np.minimum(reach, cfg.range_max_m)[idx]) & in_fov
-        returned = np.where(np.isfinite(scan.ranges), scan.ranges, np.inf)  # NaN (unvalidated) = no return
-        shadow = np.where(in_fov, returned[idx], np.inf)
+        # float32 per ray first, then one gather (the blind grid stores it as float32)
+        returned = np.where(np.isfinite(scan.ranges), scan.ranges, np.inf).astype(np.float32)  # NaN = no return
+        shadow = returned[idx]
+        if not full:
+            shadow[~in_fov] = np.inf
         return BlindSpotGrid(grid=grid, p_unseen=np.where(seen, 0.0, 1.0), seen_free=seen, shadow_range=shadow)
 
 
