@@ -7,7 +7,8 @@ Vanilla-MOT's tracks) within 0.5 m; printed are the base rate, AUC and the preci
 cells for the logistic calibration on the base context features and on every shadow feature
 (and, when scikit-learn is installed, a gradient-boosted classifier on the same columns). Then
 Algorithm 1 (disk target, the shipped draw, H 5) runs on the scored robots with each
-calibration: hidden-person recall / precision as the evaluation counts them.
+calibration: hidden-person recall / precision as the evaluation counts them, and the occupancy
+MSE against Vanilla-MOT's tracks alone with the gate off (what the gate would weigh).
 
     python experiments/probe_shadow.py --dataset "HERMES bo-360-090-090" --robots 10 --frames 40
 """
@@ -22,7 +23,8 @@ import numpy as np
 
 from socialfg.config import load_config
 from socialfg.data import eligible_agents, evaluation_part, load_scene, nested_tuning_split, training_part
-from socialfg.evaluation.metrics import hidden_match_counts, hidden_people
+from socialfg.evaluation.kde import occupancy_kde
+from socialfg.evaluation.metrics import hidden_match_counts, hidden_people, occupancy_mse
 from socialfg.imputation import calibration_samples, fit_calibration
 from socialfg.imputation.occupancy import BASE_CONTEXT_FEATURES, q_support
 from socialfg.imputation.sampling import impute
@@ -115,6 +117,8 @@ def main(argv: list[str] | None = None) -> int:
         print("(scikit-learn not installed: no gradient-boosted row)")
     icfg = dataclasses.replace(cfg.imputation, hypotheses=args.hypotheses)
     counts = {name: np.zeros(3) for name in cals}
+    mse = {name: np.zeros(2) for name in cals}  # summed over frames: detections alone, with the hypotheses
+    sigma = cfg.evaluation.kernel_sigma_m
     cells_x, cells_y = [], []
     frames = robot_observations(head, scored, scene, cfg, r_score, args.robots, args.frames,
                                 split_frame=int(scored.frame.min()), end_frame=int(scored.frame.max()) + 1)
@@ -122,10 +126,15 @@ def main(argv: list[str] | None = None) -> int:
         comm, wmask, f, y, hidden_pos = frame_samples(obs, lookup, walk, cfg)
         cells_x.append(f)
         cells_y.append(y)
+        truth = occupancy_kde(obs.gt_pos, obs.blind.grid, sigma_m=sigma)
+        alone = occupancy_mse(truth, occupancy_kde(obs.detections.pos, obs.blind.grid, sigma_m=sigma))
         for name, cal in cals.items():
             _, hyps = impute(obs.detections, comm, obs.blind, lookup, cal, robot_pos=obs.robot_pos,
                              robot_heading=obs.robot_heading, cfg=icfg, walkable=wmask,
                              rng=np.random.default_rng(1), gate=False)
+            with_h = np.mean([occupancy_mse(truth, occupancy_kde(np.concatenate([obs.detections.pos, h.pos]),
+                                                                  obs.blind.grid, sigma_m=sigma)) for h in hyps])
+            mse[name] += (alone, with_h)
             for hyp in hyps:
                 counts[name] += hidden_match_counts(hidden_pos, hyp.pos, robot_pos=obs.robot_pos,
                                                     r_nav_m=icfg.r_nav_m, radius_m=cfg.evaluation.match_radius_m)
@@ -143,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"per cell, {name:34s} AUC {auc(s, y_s):.3f}  {tops}")
     for name, (m, h, v) in counts.items():
         print(f"Alg. 1, {name:16s} hidden recall {m / max(h, 1):.3f}  precision {m / max(v, 1):.3f}  "
-              f"virtual per hypothesis-frame {v / max(len(cells_y) * args.hypotheses, 1):.1f}")
+              f"virtual per hypothesis-frame {v / max(len(cells_y) * args.hypotheses, 1):.1f}  "
+              f"MSE / vanilla (no gate) {mse[name][1] / max(mse[name][0], 1e-12):.3f}")
     return 0
 
 
