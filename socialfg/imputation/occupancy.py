@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from socialfg.config import ImputationConfig
 from socialfg.errors import ShapeError
-from socialfg.imputation.shadow import SHADOW_FEATURES, shadow_features
+from socialfg.imputation.shadow import SHADOW_FEATURES, shadow_features, squared_distances
 from socialfg.ties.lookup import TieLookup
 from socialfg.types import BlindSpotGrid, Calibration, Communities, Detections, GridSpec, OccupancyGrid
 
@@ -74,13 +74,14 @@ def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells
     if n > nb and shadow_range is None:
         raise ShapeError("context_features: the shadow features need the blind grid's shadow_range "
                          "(BlindSpotGrid made from a scan)")
+    if n > nb and np.shape(shadow_range) != grid.shape:
+        raise ShapeError(f"context_features: shadow_range {np.shape(shadow_range)} != grid {grid.shape}")
     flat = np.arange(grid.shape[0] * grid.shape[1]) if cells is None else np.asarray(cells, dtype=np.int64)
     c = grid.centers().reshape(-1, 2)[flat]  # each cell's features are computed alone: the same values as on the full grid
     p = np.asarray(det_pos, dtype=np.float64).reshape(-1, 2)
     out = np.empty((n, len(c)))
     if len(p):
-        # |c - p|^2 = |c|^2 - 2 c.p + |p|^2 as one matrix product (the (N, M, 2) broadcast was 10x slower)
-        d2 = np.maximum((c * c).sum(1)[:, None] - 2.0 * (c @ p.T) + (p * p).sum(1)[None, :], 0.0)
+        d2 = squared_distances(c, p)
         out[0] = np.minimum(np.sqrt(d2.min(axis=1)), CONTEXT_MAX_DIST_M)
         out[1] = np.log1p((d2 <= CONTEXT_COUNT_RADIUS_M**2).sum(axis=1))
     else:
@@ -89,7 +90,7 @@ def context_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, cells
     out[2] = np.minimum(np.linalg.norm(c - np.asarray(robot_pos, dtype=np.float64).reshape(1, 2), axis=1),
                         CONTEXT_MAX_DIST_M)
     if n > nb:
-        out[nb:] = shadow_features(grid, p, robot_pos, shadow_range, flat)
+        out[nb:] = shadow_features(c, p, robot_pos, np.asarray(shadow_range).ravel()[flat])
     return out if cells is not None else out.reshape(n, *grid.shape)
 
 

@@ -29,8 +29,6 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from socialfg.errors import ShapeError
-from socialfg.types import GridSpec
 
 #: Upper edges (metres behind the return) of the depth bins; the last bin is open.
 DEPTH_EDGES_M: Final = (0.3, 0.6, 1.0, 1.5, 2.0, 3.0)
@@ -55,29 +53,19 @@ SHADOW_FEATURES: Final = (_depth_names("unexplained") + _depth_names("person") +
                           + tuple(f"robot_within_{s:g}m" for s in NEAR_ROBOT_STEPS_M))
 
 
-def shadow_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, shadow_range: NDArray,
-                    cells: NDArray) -> NDArray:
-    """(len(SHADOW_FEATURES), n) float64 indicators of the flat ``cells`` (module docstring).
+def shadow_features(centres: NDArray, det_pos: NDArray, robot_pos: NDArray, returns: NDArray) -> NDArray:
+    """(len(SHADOW_FEATURES), n) float64 indicators of n cells (module docstring).
 
     Args:
-        grid: the grid of ``shadow_range``.
+        centres: (n, 2) metres, world: the cells' centres.
         det_pos: (M, 2) metres, world: what the robot believes (detections or tracks).
         robot_pos: (2,) metres, world: the scan's origin.
-        shadow_range: (H, W) metres: :attr:`socialfg.types.BlindSpotGrid.shadow_range`.
-        cells: (n,) int64 flat (row-major) cell indices.
-    Raises:
-        ShapeError: ``shadow_range`` does not match the grid.
+        returns: (n,) metres: each cell's :attr:`socialfg.types.BlindSpotGrid.shadow_range`.
     """
-    sr = np.asarray(shadow_range, dtype=np.float64)
-    if sr.shape != grid.shape:
-        raise ShapeError(f"shadow_features: shadow_range {sr.shape} != grid {grid.shape}")
-    cells = np.asarray(cells, dtype=np.int64)
-    iy, ix = np.divmod(cells, grid.shape[1])
-    c = np.column_stack([grid.origin[0] + (ix + 0.5) / grid.cells_per_m,
-                         grid.origin[1] + (iy + 0.5) / grid.cells_per_m])
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
     rel = c - np.asarray(robot_pos, dtype=np.float64).reshape(1, 2)
     rho = np.hypot(rel[:, 0], rel[:, 1])
-    r_ret = sr.ravel()[cells]
+    r_ret = np.asarray(returns, dtype=np.float64).reshape(-1)
     returned = np.isfinite(r_ret)
     p = np.asarray(det_pos, dtype=np.float64).reshape(-1, 2)
     if len(p):
@@ -87,12 +75,12 @@ def shadow_features(grid: GridSpec, det_pos: NDArray, robot_pos: NDArray, shadow
         at_person = returned & (_nearest_dist(hit, p) < PERSON_RETURN_M)
         d_person = _nearest_dist(c, p)
     else:
-        at_person = np.zeros(len(cells), dtype=bool)
-        d_person = np.full(len(cells), np.inf)
+        at_person = np.zeros(len(c), dtype=bool)
+        d_person = np.full(len(c), np.inf)
     depth_bin = np.searchsorted(np.asarray(DEPTH_EDGES_M), np.where(returned, rho - r_ret, 0.0), side="right")
     nb = len(DEPTH_EDGES_M) + 1
-    out = np.zeros((len(SHADOW_FEATURES), len(cells)))
-    cols = np.arange(len(cells))
+    out = np.zeros((len(SHADOW_FEATURES), len(c)))
+    cols = np.arange(len(c))
     unexpl = returned & ~at_person
     out[depth_bin[unexpl], cols[unexpl]] = 1.0
     out[nb + depth_bin[at_person], cols[at_person]] = 1.0
@@ -116,7 +104,12 @@ def near_rows() -> NDArray:
     return np.r_[np.arange(k), nb + np.arange(k)]
 
 
+def squared_distances(a: NDArray, b: NDArray) -> NDArray:
+    """(len(a), len(b)) squared distances, |a - b|^2 = |a|^2 - 2 a.b + |b|^2 as one matrix product
+    (the (N, M, 2) broadcast was 10x slower), clipped at 0."""
+    return np.maximum((a * a).sum(1)[:, None] - 2.0 * (a @ b.T) + (b * b).sum(1)[None, :], 0.0)
+
+
 def _nearest_dist(a: NDArray, b: NDArray) -> NDArray:
-    """(len(a),) distance from each point of ``a`` to the nearest of ``b`` (one matrix product)."""
-    d2 = (a * a).sum(1)[:, None] - 2.0 * (a @ b.T) + (b * b).sum(1)[None, :]
-    return np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+    """(len(a),) distance from each point of ``a`` to the nearest of ``b``."""
+    return np.sqrt(squared_distances(a, b).min(axis=1))

@@ -19,6 +19,10 @@ def _flat(xy):
     return iy * GRID.shape[1] + ix
 
 
+def _centres(cells):
+    return GRID.centers().reshape(-1, 2)[cells]
+
+
 def _row(name):
     return SHADOW_FEATURES.index(name)
 
@@ -38,7 +42,7 @@ def test_depth_bins_behind_a_person_and_behind_an_unexplained_return():
     sr.ravel()[cells[1]] = rho[1] - 0.45   # a return 0.45 m in front, nobody there -> unexplained, bin 0.3-0.6
     sr.ravel()[cells[2]] = rho[2] + 0.1    # the return just beyond the cell, 0.3 m from the person: theirs, depth < 0 -> bin 0-0.3
     det = np.array([[2.1, 0.1]])
-    f = shadow_features(GRID, det, ROBOT, sr, cells)
+    f = shadow_features(_centres(cells), det, ROBOT, sr.ravel()[cells])
     onehot = f[: 2 * NB + 1]
     np.testing.assert_array_equal(onehot.sum(axis=0), 1.0)  # exactly one kind-and-depth per cell
     assert f[_row("behind_person_1_1.5m"), 0] == 1.0
@@ -57,7 +61,7 @@ def test_depth_bins_behind_a_person_and_behind_an_unexplained_return():
 def test_without_believed_people_every_return_is_unexplained():
     cells = _flat([[3.25, 0.25]])
     sr = np.full(GRID.shape, 2.0)
-    f = shadow_features(GRID, np.zeros((0, 2)), ROBOT, sr, cells)
+    f = shadow_features(_centres(cells), np.zeros((0, 2)), ROBOT, sr.ravel()[cells])
     assert f[_row("behind_unexplained_1_1.5m"), 0] == 1.0
     assert f[_row("person_within_2m"), 0] == 0.0
 
